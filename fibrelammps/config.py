@@ -1,0 +1,308 @@
+"""Run configuration: schema, the paper's defaults, TOML parsing and validation.
+
+A config is a TOML table of dotted keys (``[fibres] length = "2.5 mm"``). Physical
+quantities are strings with units, parsed by pint; every value is checked against the
+schema below, and a bad one raises :class:`ConfigError` with a one-line message that
+names the key and what is allowed. Defaults are the paper's Table 1 (Chang et al.,
+J. Compos. Sci. 2020, 4, 134); scenes override a few of them.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+import pint
+
+from .units import Q_, ureg
+
+
+class ConfigError(ValueError):
+    """Invalid configuration; the message names the key and what is allowed."""
+
+
+@dataclass(frozen=True)
+class Field:
+    """One config key.
+
+    kind: ``quantity`` (``dim`` is a unit whose dimension the value must have),
+    ``int``, ``float`` (dimensionless number), ``bool``, ``choice``, ``vector``
+    (three lengths) or ``str``.
+    """
+
+    kind: str
+    default: Any
+    doc: str
+    dim: str | None = None
+    positive: bool = False
+    nonnegative: bool = False
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple = ()
+    auto: bool = False  # the string "auto" is allowed
+    physics: bool = True  # part of the run's identity (hash)
+
+
+SCHEMA: dict[str, Field] = {
+    "scene": Field("str", "shear-cell", "built-in scene name", physics=True),
+    # fibres
+    "fibres.count": Field("int", 1000, "number of fibres", positive=True),
+    "fibres.length": Field("quantity", "2.5 mm", "initial fibre length (a whole number of segments)", dim="mm", positive=True),
+    "fibres.diameter": Field("quantity", "19 um", "fibre diameter D", dim="mm", positive=True),
+    "fibres.segment_length": Field("quantity", "100 um", "rod segment length l (one bead per segment)", dim="mm", positive=True),
+    "fibres.youngs_modulus": Field("quantity", "73 GPa", "Young's modulus E", dim="Pa", positive=True),
+    "fibres.density": Field("quantity", "2.55 g/cm^3", "fibre (glass) density", dim="g/cm^3", positive=True),
+    "fibres.weight_fraction": Field("float", 0.30, "fibre weight fraction (0-1, or a string like '30 %')", lo=0.0, hi=1.0),
+    "fibres.initial_angle": Field("quantity", "90 deg", "single-fibre: angle to the flow direction x in the x-y shear plane", dim="deg"),
+    "fibres.position": Field("vector", "centre", "single-fibre: centre of the fibre, three lengths or 'centre'"),
+    # matrix
+    "matrix.viscosity": Field("quantity", "200 Pa*s", "matrix (melt) viscosity mu", dim="Pa*s", positive=True),
+    "matrix.density": Field("quantity", "0.90 g/cm^3", "matrix density", dim="g/cm^3", positive=True),
+    # flow
+    "flow.shear_rate": Field("quantity", "16.65 1/s", "shear rate G of u = G*y*e_x", dim="1/s", nonnegative=True),
+    # hydrodynamics
+    "hydro.rotational_friction": Field("bool", True, "rotational bead friction 8*pi*mu*a^3 (paper eq. 8)"),
+    # bending
+    "bending.style": Field("choice", "exact", "joint moment: 'exact' M = alpha*EI/l (plugin) or 'cosine' (LAMMPS, K sin alpha)", choices=("exact", "cosine")),
+    # cell
+    "cell.size": Field("vector", "auto", "periodic cell edge lengths Lx, Ly, Lz, or 'auto'"),
+    # run
+    "run.duration": Field("quantity", "1 s", "simulated time", dim="s", positive=True),
+    "run.timestep": Field("quantity", "auto", "time step, or 'auto' (derived from the stability limits)", dim="s", positive=True, auto=True),
+    "run.output_interval": Field("quantity", "0.05 s", "interval between dump frames and length records", dim="s", positive=True, physics=False),
+    "run.seed": Field("int", 12345, "random seed (placement, strengths)", nonnegative=True),
+    # numerics
+    "numerics.safety": Field("float", 0.5, "time step as a fraction of the smallest stability limit", lo=0.0, hi=1.0),
+    "numerics.max_bond_strain": Field("float", 0.01, "target bond strain at the estimated peak tension (sets bond stiffness)", lo=0.0, hi=0.2),
+    "numerics.max_strain_per_step": Field("float", 1.0e-3, "accuracy limit on G*dt", lo=0.0, hi=0.1),
+}
+
+SECTIONS = sorted({k.split(".")[0] for k in SCHEMA if "." in k})
+
+
+def _fmt_allowed(f: Field) -> str:
+    if f.kind == "quantity":
+        allowed = f"a quantity with units of {ureg(f.dim).dimensionality} such as '{f.default if f.default != 'auto' else '1 ' + f.dim}'"
+        if f.auto:
+            allowed += " or 'auto'"
+        return allowed
+    if f.kind == "choice":
+        return "one of " + ", ".join(repr(c) for c in f.choices)
+    if f.kind == "vector":
+        return "'auto'/'centre' or a list of three lengths such as ['2 mm', '2 mm', '2 mm']"
+    return {"int": "an integer", "float": "a number", "bool": "true or false", "str": "a string"}[f.kind]
+
+
+def _parse_quantity(key: str, f: Field, value: Any) -> pint.Quantity | str:
+    if f.auto and value == "auto":
+        return "auto"
+    if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+        raise ConfigError(f"{key}: expected {_fmt_allowed(f)}, got {value!r}")
+    if isinstance(value, (int, float)):
+        if ureg(f.dim).dimensionless:
+            q = Q_(value, "")
+        else:
+            raise ConfigError(f"{key}: {value!r} has no unit; expected {_fmt_allowed(f)}")
+    else:
+        try:
+            q = ureg(value) if value.strip() else None
+        except Exception:
+            raise ConfigError(f"{key}: cannot parse {value!r}; expected {_fmt_allowed(f)}") from None
+        if q is None:
+            raise ConfigError(f"{key}: empty value; expected {_fmt_allowed(f)}")
+        if not isinstance(q, pint.Quantity):
+            q = Q_(q, "")
+        if q.dimensionless and not ureg(f.dim).dimensionless:
+            raise ConfigError(f"{key}: {value!r} has no unit; expected {_fmt_allowed(f)}")
+    if q.dimensionality != ureg(f.dim).dimensionality:
+        raise ConfigError(f"{key}: {value!r} has the wrong dimension ({q.dimensionality}); expected {_fmt_allowed(f)}")
+    mag = q.to(f.dim).magnitude
+    if not math.isfinite(mag):
+        raise ConfigError(f"{key}: {value!r} is not finite")
+    if f.positive and mag <= 0:
+        raise ConfigError(f"{key}: must be positive, got {value!r}")
+    if f.nonnegative and mag < 0:
+        raise ConfigError(f"{key}: must not be negative, got {value!r}")
+    return q
+
+
+def _parse_number(key: str, f: Field, value: Any):
+    if f.kind == "bool":
+        if not isinstance(value, bool):
+            raise ConfigError(f"{key}: expected true or false, got {value!r}")
+        return value
+    if f.kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, str) and value.strip().lstrip("+-").isdigit():
+                value = int(value)
+            else:
+                raise ConfigError(f"{key}: expected an integer, got {value!r}")
+        if f.positive and value <= 0:
+            raise ConfigError(f"{key}: must be a positive integer, got {value!r}")
+        if f.nonnegative and value < 0:
+            raise ConfigError(f"{key}: must not be negative, got {value!r}")
+        return value
+    # dimensionless float: a number, or a string like "30 %"
+    if isinstance(value, bool):
+        raise ConfigError(f"{key}: expected a number, got {value!r}")
+    if isinstance(value, str):
+        try:
+            q = ureg(value)
+        except Exception:
+            raise ConfigError(f"{key}: cannot parse {value!r}; expected a number") from None
+        if isinstance(q, pint.Quantity):
+            if not q.dimensionless:
+                raise ConfigError(f"{key}: {value!r} must be dimensionless (a number or a percentage)")
+            q = q.to("").magnitude
+        value = float(q)
+    if not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{key}: expected a number, got {value!r}")
+    value = float(value)
+    if f.lo is not None and not (value > f.lo):
+        raise ConfigError(f"{key}: must be greater than {f.lo:g}, got {value!r}")
+    if f.hi is not None and not (value <= f.hi):
+        raise ConfigError(f"{key}: must be at most {f.hi:g}, got {value!r}")
+    return value
+
+
+def _parse_vector(key: str, value: Any):
+    if value in ("auto", "centre", "center"):
+        return "centre" if value == "center" else value
+    if not isinstance(value, list) or len(value) != 3:
+        raise ConfigError(f"{key}: expected 'auto'/'centre' or a list of three lengths, got {value!r}")
+    f = Field("quantity", "1 mm", "", dim="mm", positive=key == "cell.size", nonnegative=False)
+    return [_parse_quantity(f"{key}[{i}]", f, v) for i, v in enumerate(value)]
+
+
+def parse_value(key: str, value: Any):
+    """Validate one value; return its parsed form (pint Quantity, number, ...)."""
+    f = SCHEMA[key]
+    if f.kind == "quantity":
+        return _parse_quantity(key, f, value)
+    if f.kind == "choice":
+        if value not in f.choices:
+            raise ConfigError(f"{key}: expected {_fmt_allowed(f)}, got {value!r}")
+        return value
+    if f.kind == "vector":
+        return _parse_vector(key, value)
+    if f.kind == "str":
+        if not isinstance(value, str):
+            raise ConfigError(f"{key}: expected a string, got {value!r}")
+        return value
+    return _parse_number(key, f, value)
+
+
+def flatten(table: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _unknown(key: str) -> ConfigError:
+    import difflib
+
+    near = difflib.get_close_matches(key, list(SCHEMA), n=1, cutoff=0.75)
+    hint = f" (did you mean {near[0]!r}?)" if near else ""
+    return ConfigError(f"{key}: unknown config key{hint}; see 'fibrelammps config' for all keys")
+
+
+def parse_set(items: list[str]) -> dict:
+    """Parse ``--set KEY=VALUE`` items; VALUE is read as TOML when it parses, else as a string."""
+    out = {}
+    for item in items or []:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        raw = raw.strip()
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw
+        out[key] = value
+    return out
+
+
+@dataclass
+class Config:
+    """A validated configuration.
+
+    ``raw`` holds the user-facing values (strings with units), ``values`` the parsed ones.
+    """
+
+    raw: dict
+    values: dict = field(default_factory=dict)
+    source: str = "<defaults>"
+
+    def __getitem__(self, key):
+        return self.values[key]
+
+    def as_toml_dict(self) -> dict:
+        nested: dict = {}
+        for key in SCHEMA:
+            v = self.raw[key]
+            parts = key.split(".")
+            d = nested
+            for p in parts[:-1]:
+                d = d.setdefault(p, {})
+            d[parts[-1]] = v
+        return nested
+
+    def to_toml(self) -> str:
+        import tomli_w
+
+        return tomli_w.dumps(self.as_toml_dict())
+
+    def physics_hash(self) -> str:
+        ident = {k: self.raw[k] for k, f in SCHEMA.items() if f.physics}
+        return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def resolve(scene: str | None = None, file: str | Path | None = None, overrides: dict | None = None) -> Config:
+    """Build a validated config: schema defaults < scene defaults < file < overrides."""
+    from .scenes import SCENES  # scene defaults
+
+    user: dict = {}
+    source = "<defaults>"
+    if file is not None:
+        path = Path(file)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ConfigError(f"config file {str(path)!r}: {exc.strerror}") from None
+        try:
+            user = flatten(tomllib.loads(text))
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"config file {str(path)!r}: invalid TOML ({exc})") from None
+        source = str(path)
+    overrides = dict(overrides or {})
+    for key in list(user) + list(overrides):
+        if key not in SCHEMA:
+            raise _unknown(key)
+    name = overrides.get("scene", user.get("scene", scene or SCHEMA["scene"].default))
+    if name not in SCENES:
+        raise ConfigError(f"scene: unknown scene {name!r}; built-in scenes: {', '.join(sorted(SCENES))}")
+    raw = {k: copy.deepcopy(f.default) for k, f in SCHEMA.items()}
+    raw.update(SCENES[name].defaults)
+    raw.update(user)
+    raw.update(overrides)
+    raw["scene"] = name
+    values = {k: parse_value(k, v) for k, v in raw.items()}
+    cfg = Config(raw=raw, values=values, source=source)
+    SCENES[name].validate(cfg)
+    return cfg

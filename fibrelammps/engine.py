@@ -1,0 +1,305 @@
+"""The engine: renders the input, drives LAMMPS through its Python module in chunks,
+applies our Python callbacks, and keeps all of our own run state in one place.
+
+Data flow: config -> model -> scene topology -> rendered input -> LAMMPS -> run dir.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from . import __version__
+from . import templates as tpl
+from ._lammps import new_lammps
+from .config import Config
+from .model import Model, build_model
+from .physics.hydro import RotationalFrictionForce
+from .plugins import load_commands
+from .rundir import RunDir, default_run_dir, now_iso, provenance, write_atomic, write_json
+from .scenes import SCENES
+
+
+class SimulationUnstable(RuntimeError):
+    """The run left the stable regime; the message says why and what to change."""
+
+
+@dataclass
+class RunState:
+    """Everything of ours that evolves during a run (a checkpoint captures this whole).
+
+    Attributes
+    ----------
+    step : int
+        Steps completed.
+    bonds : (nb, 2) int array
+        Current bonds as 0-based bead ids (tag - 1).
+    rng : numpy Generator
+        The run's random stream (after placement).
+    records : list of dict
+        Rows of lengths.csv.
+    max_bond_strain : float
+        Largest bond strain seen at any output, dimensionless.
+    messages : list of str
+        Warnings and notes of the run.
+    """
+
+    step: int = 0
+    bonds: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), int))
+    rng: np.random.Generator | None = None
+    records: list = field(default_factory=list)
+    max_bond_strain: float = 0.0
+    messages: list = field(default_factory=list)
+
+
+def fibre_lengths(n_atoms: int, bonds: np.ndarray, segment_length: float) -> np.ndarray:
+    """Lengths (mm) of the connected bead chains: N beads -> N*l."""
+    if n_atoms == 0:
+        return np.zeros(0)
+    b = np.asarray(bonds).reshape(-1, 2)
+    g = coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n_atoms, n_atoms))
+    _, labels = connected_components(g, directed=False)
+    return np.bincount(labels) * segment_length
+
+
+def length_averages(lengths: np.ndarray) -> tuple[int, float, float]:
+    """(count, Ln = sum L / n, Lw = sum L^2 / sum L)."""
+    n = len(lengths)
+    s = float(np.sum(lengths))
+    return n, s / n, float(np.sum(lengths**2)) / s
+
+
+class Simulation:
+    """One run of a scene.
+
+    Parameters
+    ----------
+    cfg : Config
+        A resolved configuration (:func:`fibrelammps.config.resolve`).
+    run_dir : path, optional
+        Final run directory; default ``runs/<scene>-<hash>``.
+    progress : bool
+        Show a progress bar (simulated time, ETA).
+    lammps_args : list of str
+        Extra LAMMPS command-line arguments.
+    topology : Topology, optional
+        Use these bead chains instead of building the scene's (custom geometries).
+    extra_commands : list of str, optional
+        LAMMPS commands added after the model's fixes (loads, clamps, probes).
+    """
+
+    def __init__(self, cfg: Config, run_dir: Path | str | None = None, progress: bool = True, lammps_args=None,
+                 topology=None, extra_commands=None):
+        self.cfg = cfg
+        self.scene = SCENES[cfg.values["scene"]]
+        self.model: Model = build_model(cfg)
+        self.rundir = RunDir(Path(run_dir) if run_dir else default_run_dir(cfg))
+        self.progress = progress
+        self.lammps_args = list(lammps_args or [])
+        self.state = RunState(rng=np.random.default_rng(self.model.seed))
+        self.topology = topology if topology is not None else self.scene.build(cfg, self.model, self.state.rng)
+        self.extra_commands = list(extra_commands or [])
+        self.state.bonds = self.topology.bonds.copy()
+        self.state.messages += self.model.timestep.warnings
+        self.lmp = None
+        self._rotfric: RotationalFrictionForce | None = None
+        self._tag_index = None
+        self.started = None
+
+    # ------------------------------------------------------------------ input
+    def plugin_names(self) -> list[str]:
+        return ["angle_fibre_bend"] if self.model.bending.style == "exact" else []
+
+    def template_context(self) -> dict:
+        m = self.model
+        l = m.segment_length
+        angle_style, angle_coeff = m.bending.lammps_style()
+        return {
+            "version": __version__,
+            "scene": self.scene.name,
+            "config_hash": self.cfg.physics_hash(),
+            "plugin_loads": load_commands(self.plugin_names()),
+            "data_file": "topology.data",
+            "dump_file": "traj.lammpsdump",
+            "bond_coeff": m.bonds.lammps_coeff(),
+            "angle_style": angle_style,
+            "angle_coeff": angle_coeff,
+            "skin": f"{l:.10g}",
+            "comm_cutoff": f"{2.5 * l:.10g}",
+            "shear_rate": f"{m.shear_rate:.12g}",
+            "seed": m.seed % 900000000 + 1,
+            "zeta": f"{m.drag.zeta:.12g}",
+            "rotational_friction": m.rotational is not None,
+            "output_every": m.output_every,
+            "dt": f"{m.dt:.12g}",
+            "n_steps": m.n_steps,
+            "extra_commands": self.extra_commands,
+        }
+
+    def render_input(self) -> str:
+        return tpl.render(self.scene.template, **self.template_context())
+
+    def write_inputs(self, folder: Path) -> str:
+        text = self.render_input()
+        write_atomic(folder / "in.lammps", text)
+        write_atomic(folder / "topology.data", tpl.data_file(self.topology, f"fibrelammps {self.scene.name}"))
+        write_atomic(folder / "config.toml", self.cfg.to_toml())
+        return text
+
+    # --------------------------------------------------------------- callbacks
+    def _bond_friction(self) -> np.ndarray:
+        """Rotational friction per bond: N/(N-1) * c_r for a fibre of N beads."""
+        n = self.topology.n_atoms
+        b = self.state.bonds
+        g = coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n))
+        _, labels = connected_components(g, directed=False)
+        size = np.bincount(labels)[labels[b[:, 0]]] if len(b) else np.zeros(0)
+        return self.model.rotational.c_r * size / np.maximum(size - 1, 1)
+
+    def _box(self) -> tuple:
+        lo, hi, xy, yz, xz, _, _ = self.lmp.extract_box()
+        return (hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], xy, xz, yz)
+
+    def _rotfric_callback(self, caller, ntimestep, nlocal, tag, x, fext):
+        # atoms are reordered by LAMMPS (sorting, migration): index them by tag
+        idx = np.empty(self.topology.n_atoms, dtype=np.int64)
+        idx[np.asarray(tag[:nlocal]) - 1] = np.arange(nlocal)
+        f = self.lmp.numpy.extract_atom("f")[:nlocal]
+        xs = np.asarray(x[:nlocal])
+        fr_by_tag = self._rotfric.forces(xs[idx], f[idx], self._box(), self.shear_rate_now)
+        fext[:nlocal] = fr_by_tag[np.asarray(tag[:nlocal]) - 1]
+
+    @property
+    def shear_rate_now(self) -> float:
+        return self.model.shear_rate
+
+    # --------------------------------------------------------------- running
+    def _start_lammps(self, folder: Path, setup: str):
+        self.lmp = new_lammps(log=folder / "log.lammps", args=["-var", "driver", "1"] + self.lammps_args)
+        if self.lmp.extract_setting("world_size") > 1 and self.model.rotational is not None:
+            raise SimulationUnstable(
+                "hydro.rotational_friction: the Python rotational friction runs serial only; "
+                "set hydro.rotational_friction = false for MPI runs"
+            )
+        self.lmp.commands_string(setup)
+        if self.model.rotational is not None:
+            self._rotfric = RotationalFrictionForce(self.model.drag.zeta, self.state.bonds, self._bond_friction())
+            self.lmp.set_fix_external_callback("rotfric", self._rotfric_callback, None)
+
+    def _check(self, t: float) -> float:
+        """Stability check at an output: finite positions, bond strain bounded."""
+        from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR
+
+        x = self.lmp.numpy.extract_atom("x")
+        nlocal = self.lmp.extract_setting("nlocal")
+        if not np.all(np.isfinite(x[:nlocal])):
+            raise SimulationUnstable(
+                f"positions became non-finite at t = {t:.6g} s; reduce run.timestep "
+                f"(stability limit {self.model.timestep.stability_limit:.3g} s)"
+            )
+        if len(self.state.bonds) == 0:
+            return 0.0
+        longest = self.lmp.numpy.extract_compute("maxbond", LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR)
+        strain = abs(float(longest) / self.model.segment_length - 1.0)
+        if strain > 0.25 or not math.isfinite(strain):
+            raise SimulationUnstable(
+                f"a bond stretched by {100 * strain:.0f} % at t = {t:.6g} s: the run went unstable; reduce "
+                f"run.timestep (stability limit {self.model.timestep.stability_limit:.3g} s) or "
+                f"numerics.safety (now {self.model.timestep.safety:g})"
+            )
+        return strain
+
+    def _record(self, t: float) -> dict:
+        n, ln, lw = length_averages(fibre_lengths(self.topology.n_atoms, self.state.bonds, self.model.segment_length))
+        row = {"time_s": t, "n_fibres": n, "Ln_mm": ln, "Lw_mm": lw}
+        self.state.records.append(row)
+        return row
+
+    def run(self) -> Path:
+        """Run the scene to the end; return the final run directory."""
+        from tqdm import tqdm
+
+        m = self.model
+        self.started = now_iso()
+        folder = self.rundir.create()
+        text = self.write_inputs(folder)
+        setup, _ = tpl.split_run(text)
+        for w in self.state.messages:
+            warnings.warn(w, stacklevel=2)
+        status = "failed"
+        t0 = time.perf_counter()
+        lengths_fh = open(folder / "lengths.csv", "w")
+        lengths_fh.write("time_s,n_fibres,Ln_mm,Lw_mm\n")
+        bar = tqdm(total=m.duration, disable=not self.progress, desc=f"{self.scene.name}",
+                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g} s simulated [{elapsed}<{remaining}]")
+        cwd = os.getcwd()
+        try:
+            os.chdir(folder)  # the input names its files relative to the run directory
+            self._start_lammps(folder, setup)
+            self._write_record(lengths_fh, self._record(0.0))
+            total = m.n_steps
+            every = m.output_every
+            while self.state.step < total:
+                n = min(every, total - self.state.step)
+                pre = "yes" if self.state.step == 0 else "no"
+                self.lmp.command(f"run {n} start 0 stop {total} pre {pre} post no")
+                self.state.step += n
+                t = self.state.step * m.dt
+                self.state.max_bond_strain = max(self.state.max_bond_strain, self._check(t))
+                if self.state.step % every == 0 or self.state.step == total:
+                    self._write_record(lengths_fh, self._record(t))
+                bar.update(min(t, m.duration) - bar.n)
+            status = "complete"
+        except SimulationUnstable:
+            status = "unstable"
+            raise
+        finally:
+            os.chdir(cwd)
+            bar.close()
+            lengths_fh.close()
+            wall = time.perf_counter() - t0
+            self._finish(folder, status, wall)
+            if self.lmp is not None:
+                self.lmp.close()
+                self.lmp = None
+            if status != "complete":
+                self.final_path = self.rundir.fail(status)
+        self.final_path = self.rundir.commit()
+        return self.final_path
+
+    def _write_record(self, fh, row):
+        fh.write(f"{row['time_s']:.10g},{row['n_fibres']},{row['Ln_mm']:.10g},{row['Lw_mm']:.10g}\n")
+        fh.flush()
+
+    def _finish(self, folder: Path, status: str, wall: float) -> None:
+        m = self.model
+        steps = self.state.step
+        summary = {
+            "status": status,
+            "scene": self.scene.name,
+            "steps": steps,
+            "dt_s": m.dt,
+            "simulated_time_s": steps * m.dt,
+            "wall_time_s": wall,
+            "n_beads": self.topology.n_atoms,
+            "n_fibres_initial": int(self.topology.molecule.max()),
+            "segment_steps_per_s": self.topology.n_atoms * steps / wall if wall > 0 else None,
+            "max_bond_strain": self.state.max_bond_strain,
+            "timestep_limits_s": m.timestep.limits,
+            "timestep_limiting": m.timestep.limiting,
+            "scene_info": self.topology.info,
+            "messages": self.state.messages,
+        }
+        write_json(folder / "summary.json", summary)
+        version = None
+        if self.lmp is not None:
+            version = str(self.lmp.version())
+        write_json(folder / "provenance.json", provenance(self.cfg, m, version, self.started, now_iso(), status))

@@ -1,0 +1,135 @@
+"""The model's numbers: every physical input converted once to g-mm-s model units, and the
+derived coefficients (drag, bending, bonds, time step) the LAMMPS input needs."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from .config import Config, ConfigError
+from .physics.bending import Bending
+from .physics.bonds import BondSprings, peak_tension
+from .physics.hydro import RotationalFriction, StokesDrag
+from .physics.timestep import TimestepPlan, plan_timestep
+from .units import to_model
+
+
+def segments_per_fibre(length: float, segment_length: float, key: str = "fibres.length") -> int:
+    n = length / segment_length
+    if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
+        raise ConfigError(
+            f"{key}: {length:g} mm is not a whole number of segments of {segment_length:g} mm"
+            f" (fibres.segment_length); use a multiple of it"
+        )
+    return int(round(n))
+
+
+@dataclass
+class Model:
+    """Model parameters in g-mm-s units (see :mod:`fibrelammps.units`)."""
+
+    viscosity: float  # Pa*s
+    shear_rate: float  # 1/s
+    diameter: float  # mm
+    segment_length: float  # mm
+    youngs_modulus: float  # g/(mm s^2)
+    fibre_density: float  # g/mm^3
+    matrix_density: float  # g/mm^3
+    n_segments: int
+    drag: StokesDrag
+    bending: Bending
+    rotational: RotationalFriction | None
+    bonds: BondSprings
+    timestep: TimestepPlan
+    duration: float  # s
+    output_interval: float  # s
+    seed: int
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def dt(self) -> float:
+        return self.timestep.dt
+
+    @property
+    def n_steps(self) -> int:
+        return int(math.ceil(self.duration / self.dt - 1e-9))
+
+    @property
+    def output_every(self) -> int:
+        return max(1, int(round(self.output_interval / self.dt)))
+
+    @property
+    def segment_mass(self) -> float:
+        """Mass of one rod segment, g (not used by the overdamped update; kept physical)."""
+        return self.fibre_density * math.pi * self.diameter**2 / 4.0 * self.segment_length
+
+    def describe(self) -> dict:
+        """Derived numbers, for provenance and the CLI."""
+        return {
+            "zeta_per_segment_uN_s_per_mm": self.drag.zeta,
+            "rotational_friction_c_r_uN_mm_s": self.rotational.c_r if self.rotational else 0.0,
+            "EI_uN_mm2": self.bending.EI,
+            "joint_stiffness_K_nJ_per_rad2": self.bending.K,
+            "bending_style": self.bending.style,
+            "bond_spring_k_uN_per_mm": self.bonds.k,
+            "timestep_s": self.dt,
+            "timestep_limits_s": self.timestep.limits,
+            "timestep_limiting": self.timestep.limiting,
+            "timestep_safety": self.timestep.safety,
+            "n_steps": self.n_steps,
+            "output_every_steps": self.output_every,
+        }
+
+
+def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: int | None = None) -> Model:
+    """Convert a config to model units and derive the coefficients and time step."""
+    v = cfg.values
+    mu = to_model(v["matrix.viscosity"])
+    G = to_model(v["flow.shear_rate"])
+    D = to_model(v["fibres.diameter"])
+    l = to_model(v["fibres.segment_length"])
+    E = to_model(v["fibres.youngs_modulus"])
+    L = to_model(v["fibres.length"])
+    if D >= l:
+        # one bead per segment of l/D hydrodynamic beads needs l > D
+        raise ConfigError(f"fibres.segment_length: must exceed fibres.diameter ({l:g} mm <= {D:g} mm)")
+    n_seg = segments_per_fibre(L, l)
+    drag = StokesDrag(mu, l, D)
+    bending = Bending(E, D, l, style=v["bending.style"])
+    rot = RotationalFriction(mu, l, D) if v["hydro.rotational_friction"] else None
+
+    zeta = drag.zeta
+    safety = v["numerics.safety"]
+    limits = {"bending": bending.stable_timestep(zeta, l)}
+    # bonds: stiff enough for the target strain at the peak shear tension
+    n_t = tension_beads or n_seg
+    t_peak = peak_tension(zeta, max(G, 1e-300), l, n_t)
+    k_strain = t_peak / (v["numerics.max_bond_strain"] * l) if t_peak > 0 else 0.0
+    if k_strain > 0:
+        limits["bonds"] = zeta / (2.0 * k_strain)
+    if G > 0:
+        limits["accuracy: G*dt"] = v["numerics.max_strain_per_step"] / G
+    limits.update(extra_limits or {})
+    user_dt = None if v["run.timestep"] == "auto" else to_model(v["run.timestep"])
+    plan = plan_timestep(limits, safety, user_dt)
+    # bonds as stiff as the chosen margin allows (at least k_strain): stiffer is free
+    k = max(k_strain, zeta * safety / (2.0 * plan.dt)) if user_dt is None else max(k_strain, zeta / (4.0 * plan.dt))
+    bonds = BondSprings(k=k, rest_length=l)
+    return Model(
+        viscosity=mu,
+        shear_rate=G,
+        diameter=D,
+        segment_length=l,
+        youngs_modulus=E,
+        fibre_density=to_model(v["fibres.density"]),
+        matrix_density=to_model(v["matrix.density"]),
+        n_segments=n_seg,
+        drag=drag,
+        bending=bending,
+        rotational=rot,
+        bonds=bonds,
+        timestep=plan,
+        duration=to_model(v["run.duration"]),
+        output_interval=to_model(v["run.output_interval"]),
+        seed=int(v["run.seed"]),
+    )

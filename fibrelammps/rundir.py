@@ -1,0 +1,143 @@
+"""Run directories: one per parameter point, named by the physics hash; provenance beside
+the outputs; built under a temporary name and renamed into place when complete."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import importlib.metadata
+import json
+import os
+import platform
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from . import __version__
+from .units import MODEL_UNITS
+
+#: units of every file in a run directory
+FILE_UNITS = {
+    "topology.data": "LAMMPS data file (atom_style molecular; molecule id = fibre id): lengths mm, masses g",
+    "traj.lammpsdump": "columns id mol type xu yu zu; unwrapped coordinates mm; box mm (triclinic); 'time' = step*dt s",
+    "log.lammps": "thermo: time s, c_maxbond (longest bond) mm",
+    "lengths.csv": "time_s (s), n_fibres (count), Ln_mm and Lw_mm (number- and weight-average length, mm)",
+    "summary.json": "keys carry their unit as a suffix (_s, _mm, ...)",
+    "in.lammps": "units lj read as g-mm-s (see units)",
+}
+
+DEPENDENCIES = ("lammps", "mpich", "numpy", "scipy", "pandas", "MDAnalysis", "jinja2", "pint", "tqdm", "tomli_w")
+
+
+def now_iso() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write a file under a temporary name in its folder, then rename it into place."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def write_json(path: Path, data: dict) -> None:
+    write_atomic(path, json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
+
+
+def git_commit() -> str | None:
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5
+        )
+        if out.returncode == 0:
+            dirty = subprocess.run(
+                ["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+                capture_output=True, text=True, timeout=5,
+            ).stdout.strip()
+            return out.stdout.strip() + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return None
+
+
+def versions() -> dict:
+    out = {"fibrelammps": __version__, "python": platform.python_version()}
+    for dist in DEPENDENCIES:
+        try:
+            out[dist] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            out[dist] = None
+    return out
+
+
+def provenance(cfg, model, lammps_version: str | None, started: str, ended: str | None, status: str) -> dict:
+    return {
+        "package": "fibrelammps",
+        "versions": versions(),
+        "lammps_version": lammps_version,
+        "git_commit": git_commit(),
+        "command": sys.argv,
+        "host": platform.node(),
+        "seed": cfg.values["run.seed"],
+        "scene": cfg.values["scene"],
+        "config_hash": cfg.physics_hash(),
+        "config_source": cfg.source,
+        "started": started,
+        "ended": ended,
+        "status": status,
+        "units": MODEL_UNITS,
+        "file_units": FILE_UNITS,
+        "derived": model.describe(),
+    }
+
+
+def default_run_dir(cfg, root: Path | str = "runs") -> Path:
+    return Path(root) / f"{cfg.values['scene']}-{cfg.physics_hash()}"
+
+
+class RunDir:
+    """A run directory built under ``.<name>.tmp`` and moved to ``<name>`` when complete.
+
+    An existing complete run of the same name is never touched until the new one is
+    complete; a failed run is kept as ``<name>.failed`` for inspection.
+    """
+
+    def __init__(self, final: Path):
+        self.final = Path(final).absolute()
+        self.tmp = self.final.with_name(f".{self.final.name}.tmp{os.getpid()}")
+
+    @property
+    def path(self) -> Path:
+        return self.tmp
+
+    def create(self) -> Path:
+        if self.tmp.exists():
+            shutil.rmtree(self.tmp)
+        self.tmp.mkdir(parents=True)
+        return self.tmp
+
+    def commit(self) -> Path:
+        old = None
+        if self.final.exists():
+            old = self.final.with_name(f".{self.final.name}.old{os.getpid()}")
+            os.replace(self.final, old)
+        os.replace(self.tmp, self.final)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return self.final
+
+    def fail(self, suffix: str = "failed") -> Path:
+        dest = self.final.with_name(f"{self.final.name}.{suffix}")
+        if dest.exists():
+            shutil.rmtree(dest)
+        os.replace(self.tmp, dest)
+        return dest
+
+
+def is_complete(path: Path) -> bool:
+    try:
+        return json.loads((Path(path) / "summary.json").read_text()).get("status") == "complete"
+    except (OSError, ValueError):
+        return False

@@ -1,0 +1,98 @@
+"""Scene geometry and topology as numpy arrays (model units: mm)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..config import Config
+
+
+@dataclass
+class Topology:
+    """Bead chains in an orthogonal periodic box [0, L) at t = 0.
+
+    Attributes
+    ----------
+    positions : (n, 3) float
+        Unwrapped bead (segment centre) positions, mm.
+    molecule : (n,) int
+        Fibre id (1-based) of each bead.
+    bonds : (nb, 2) int
+        0-based bead indices of neighbouring segment centres.
+    angles : (na, 3) int
+        0-based bead triples; the middle one is the joint.
+    box : (3,) float
+        Box edge lengths, mm.
+    bead_mass : float
+        Mass of one segment, g.
+    info : dict
+        Scene-specific report (packing statistics ...).
+    """
+
+    positions: np.ndarray
+    molecule: np.ndarray
+    bonds: np.ndarray
+    angles: np.ndarray
+    box: np.ndarray
+    bead_mass: float
+    info: dict = field(default_factory=dict)
+
+    @property
+    def n_atoms(self) -> int:
+        return len(self.positions)
+
+    @classmethod
+    def from_chains(cls, chains, box, bead_mass, info=None) -> "Topology":
+        pos, mol, bonds, angles = [], [], [], []
+        start = 0
+        for f, chain in enumerate(chains):
+            chain = np.asarray(chain, dtype=float).reshape(-1, 3)
+            n = len(chain)
+            pos.append(chain)
+            mol.append(np.full(n, f + 1))
+            idx = np.arange(start, start + n)
+            if n >= 2:
+                bonds.append(np.column_stack([idx[:-1], idx[1:]]))
+            if n >= 3:
+                angles.append(np.column_stack([idx[:-2], idx[1:-1], idx[2:]]))
+            start += n
+        return cls(
+            positions=np.concatenate(pos),
+            molecule=np.concatenate(mol),
+            bonds=np.concatenate(bonds) if bonds else np.zeros((0, 2), int),
+            angles=np.concatenate(angles) if angles else np.zeros((0, 3), int),
+            box=np.asarray(box, dtype=float),
+            bead_mass=float(bead_mass),
+            info=dict(info or {}),
+        )
+
+    def wrapped(self) -> tuple[np.ndarray, np.ndarray]:
+        """Positions wrapped into the box and their integer image flags."""
+        img = np.floor(self.positions / self.box).astype(np.int64)
+        return self.positions - img * self.box, img
+
+
+class Scene:
+    """A built-in scene: defaults on top of the schema, validation, and a builder."""
+
+    name = ""
+    description = ""
+    defaults: dict = {}
+    template = "fibres.lammps.j2"
+
+    def validate(self, cfg: Config) -> None:  # pragma: no cover - trivial default
+        pass
+
+    def build(self, cfg: Config, model, rng: np.random.Generator) -> Topology:
+        raise NotImplementedError
+
+
+def cell_size(cfg: Config, default) -> np.ndarray:
+    from ..units import to_model
+
+    size = cfg.values["cell.size"]
+    if size == "auto":
+        return np.asarray(default, dtype=float)
+    return np.array([to_model(q) for q in size])
