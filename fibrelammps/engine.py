@@ -250,7 +250,15 @@ class Simulation:
             while self.state.step < total:
                 n = min(every, total - self.state.step)
                 pre = "yes" if self.state.step == 0 else "no"
-                self.lmp.command(f"run {n} start 0 stop {total} pre {pre} post no")
+                try:
+                    self.lmp.command(f"run {n} start 0 stop {total} pre {pre} post no")
+                except Exception as exc:  # LAMMPS' own error: lost or stretched-apart atoms
+                    t_fail = (self.state.step + n) * m.dt
+                    raise SimulationUnstable(
+                        f"LAMMPS stopped before t = {t_fail:.6g} s ({str(exc).splitlines()[0]}); the run went "
+                        f"unstable: reduce run.timestep (stability limit "
+                        f"{self.model.timestep.stability_limit:.3g} s) or numerics.safety"
+                    ) from None
                 self.state.step += n
                 t = self.state.step * m.dt
                 self.state.max_bond_strain = max(self.state.max_bond_strain, self._check(t))

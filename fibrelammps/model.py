@@ -51,12 +51,15 @@ class Model:
         return self.timestep.dt
 
     @property
-    def n_steps(self) -> int:
-        return int(math.ceil(self.duration / self.dt - 1e-9))
+    def output_every(self) -> int:
+        """Steps between outputs (dump frames and length records)."""
+        return max(1, int(round(self.output_interval / self.dt)))
 
     @property
-    def output_every(self) -> int:
-        return max(1, int(round(self.output_interval / self.dt)))
+    def n_steps(self) -> int:
+        """Steps of the run: the duration rounded up to whole output intervals."""
+        every = self.output_every
+        return every * int(math.ceil(self.duration / (every * self.dt) - 1e-9))
 
     @property
     def segment_mass(self) -> float:
@@ -112,6 +115,10 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
     limits.update(extra_limits or {})
     user_dt = None if v["run.timestep"] == "auto" else to_model(v["run.timestep"])
     plan = plan_timestep(limits, safety, user_dt)
+    interval = to_model(v["run.output_interval"])
+    if user_dt is None and interval > plan.dt:
+        # a whole number of steps per output interval, without exceeding the derived step
+        plan.dt = interval / math.ceil(interval / plan.dt - 1e-9)
     # bonds as stiff as the chosen margin allows (at least k_strain): stiffer is free
     k = max(k_strain, zeta * safety / (2.0 * plan.dt)) if user_dt is None else max(k_strain, zeta / (4.0 * plan.dt))
     bonds = BondSprings(k=k, rest_length=l)

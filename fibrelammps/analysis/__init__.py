@@ -1,0 +1,15 @@
+"""Analysis of run directories: MDAnalysis universes, fibre orientation, length tables."""
+
+from .dump import Dump, read_dump
+from .universe import FibreOrientation, open_run
+
+__all__ = ["Dump", "FibreOrientation", "open_run", "read_dump", "read_lengths"]
+
+
+def read_lengths(path):
+    """``lengths.csv`` of a run as a pandas DataFrame (time_s, n_fibres, Ln_mm, Lw_mm)."""
+    from pathlib import Path
+
+    import pandas as pd
+
+    return pd.read_csv(Path(path) / "lengths.csv")

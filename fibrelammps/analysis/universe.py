@@ -1,0 +1,86 @@
+"""Opening a run directory as an MDAnalysis Universe, and per-frame fibre analysis.
+
+Coordinates are in mm (MDAnalysis labels them Angstrom; no conversion is applied), time
+in s (frames are ``dt * output_every`` apart; ``Universe.trajectory.dt`` is in s).
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+
+import numpy as np
+from MDAnalysis.analysis.base import AnalysisBase
+
+
+def open_run(path: str | Path):
+    """MDAnalysis Universe of a run: ``topology.data`` + ``traj.lammpsdump``.
+
+    Residues are fibres (molecule ids). Positions are unwrapped (``xu yu zu``), mm.
+    """
+    import MDAnalysis as mda
+
+    path = Path(path)
+    summary = json.loads((path / "summary.json").read_text())
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # MDAnalysis warns about missing masses/elements
+        u = mda.Universe(
+            str(path / "topology.data"),
+            str(path / "traj.lammpsdump"),
+            format="LAMMPSDUMP",
+            atom_style="id resid type x y z",
+            lammps_coordinate_convention="unwrapped",
+            dt=summary["dt_s"],
+        )
+    return u
+
+
+class FibreOrientation(AnalysisBase):
+    """Per-frame end-to-end vectors and orientation of every fibre.
+
+    Built on :class:`MDAnalysis.analysis.base.AnalysisBase` (``_prepare``,
+    ``_single_frame``, ``_conclude``); construct with a Universe from :func:`open_run`.
+
+    Results (``self.results``)
+    --------------------------
+    times : (nf,) s
+    end_to_end : (nf, n_fibres, 3) mm
+        Last bead minus first bead (beads in id order within each fibre).
+    orientation : (nf, n_fibres, 3)
+        Unit end-to-end vectors.
+    angle_xy : (nf, n_fibres) rad
+        Angle of the end-to-end vector to the flow direction x in the x-y shear plane.
+    orientation_tensor : (nf, 3, 3)
+        a_ij = <p_i p_j> over fibres.
+    """
+
+    def __init__(self, universe, verbose: bool = False, **kwargs):
+        super().__init__(universe.trajectory, verbose=verbose, **kwargs)
+        self.u = universe
+        firsts, lasts = [], []
+        for res in universe.residues:
+            ids = res.atoms.ids
+            order = np.argsort(ids)
+            firsts.append(res.atoms.indices[order[0]])
+            lasts.append(res.atoms.indices[order[-1]])
+        self._first = np.array(firsts)
+        self._last = np.array(lasts)
+
+    def _prepare(self):
+        n = len(self._first)
+        self.results.times = np.zeros(self.n_frames)
+        self.results.end_to_end = np.zeros((self.n_frames, n, 3))
+
+    def _single_frame(self):
+        x = self.u.atoms.positions.astype(np.float64)
+        self.results.times[self._frame_index] = self._ts.time
+        self.results.end_to_end[self._frame_index] = x[self._last] - x[self._first]
+
+    def _conclude(self):
+        e = self.results.end_to_end
+        norm = np.linalg.norm(e, axis=-1, keepdims=True)
+        p = np.divide(e, norm, out=np.zeros_like(e), where=norm > 0)
+        self.results.orientation = p
+        self.results.angle_xy = np.arctan2(e[..., 1], e[..., 0])
+        self.results.orientation_tensor = np.einsum("fni,fnj->fij", p, p) / max(p.shape[1], 1)
