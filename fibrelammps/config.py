@@ -72,6 +72,7 @@ SCHEMA: dict[str, Field] = {
     "flow.shear_rate": Field("quantity", "16.65 1/s", "shear rate G of u = G*y*e_x", dim="1/s", nonnegative=True),
     # hydrodynamics
     "hydro.rotational_friction": Field("bool", True, "rotational bead friction 8*pi*mu*a^3 (paper eq. 8)"),
+    "hydro.rotational_friction_fix": Field("choice", "python", "implementation: 'python' (fix external callback, serial) or 'plugin' (C++ fix fibre/rotfric, MPI, fast)", choices=("python", "plugin"), physics=False),
     # bending
     "bending.style": Field("choice", "exact", "joint moment: 'exact' M = alpha*EI/l (plugin) or 'cosine' (LAMMPS, K sin alpha)", choices=("exact", "cosine")),
     # cell

@@ -20,7 +20,7 @@ from scipy.sparse.csgraph import connected_components
 from . import __version__
 from . import templates as tpl
 from ._lammps import new_lammps
-from .config import Config
+from .config import Config, ConfigError
 from .model import Model, build_model
 from .physics.hydro import RotationalFrictionForce
 from .plugins import load_commands
@@ -115,8 +115,18 @@ class Simulation:
         self.started = None
 
     # ------------------------------------------------------------------ input
+    @property
+    def rotfric_kind(self) -> str | None:
+        """'python', 'plugin' or None (rotational friction off)."""
+        if self.model.rotational is None:
+            return None
+        return self.cfg.values["hydro.rotational_friction_fix"]
+
     def plugin_names(self) -> list[str]:
-        return ["angle_fibre_bend"] if self.model.bending.style == "exact" else []
+        names = ["angle_fibre_bend"] if self.model.bending.style == "exact" else []
+        if self.rotfric_kind == "plugin":
+            names.append("fix_fibre_rotfric")
+        return names
 
     def template_context(self) -> dict:
         m = self.model
@@ -137,7 +147,7 @@ class Simulation:
             "shear_rate": f"{m.shear_rate:.12g}",
             "seed": m.seed % 900000000 + 1,
             "zeta": f"{m.drag.zeta:.12g}",
-            "rotational_friction": m.rotational is not None,
+            "rotational_friction": self.rotfric_kind or "none",
             "output_every": m.output_every,
             "dt": f"{m.dt:.12g}",
             "n_steps": m.n_steps,
@@ -148,9 +158,11 @@ class Simulation:
         return tpl.render(self.scene.template, **self.template_context())
 
     def write_inputs(self, folder: Path) -> str:
+        m = self.model
         text = self.render_input()
         write_atomic(folder / "in.lammps", text)
-        write_atomic(folder / "topology.data", tpl.data_file(self.topology, f"fibrelammps {self.scene.name}"))
+        write_atomic(folder / "topology.data", tpl.data_file(self.topology, f"fibrelammps {self.scene.name}",
+                                                                c_r=m.rotational.c_r if m.rotational else 0.0))
         write_atomic(folder / "config.toml", self.cfg.to_toml())
         return text
 
@@ -184,13 +196,12 @@ class Simulation:
     # --------------------------------------------------------------- running
     def _start_lammps(self, folder: Path, setup: str):
         self.lmp = new_lammps(log=folder / "log.lammps", args=["-var", "driver", "1"] + self.lammps_args)
-        if self.lmp.extract_setting("world_size") > 1 and self.model.rotational is not None:
-            raise SimulationUnstable(
-                "hydro.rotational_friction: the Python rotational friction runs serial only; "
-                "set hydro.rotational_friction = false for MPI runs"
+        if self.lmp.extract_setting("world_size") > 1 and self.rotfric_kind == "python":
+            raise ConfigError(
+                "hydro.rotational_friction_fix: the 'python' fix runs serial only; use 'plugin' under MPI"
             )
         self.lmp.commands_string(setup)
-        if self.model.rotational is not None:
+        if self.rotfric_kind == "python":
             self._rotfric = RotationalFrictionForce(self.model.drag.zeta, self.state.bonds, self._bond_friction())
             self.lmp.set_fix_external_callback("rotfric", self._rotfric_callback, None)
 

@@ -33,8 +33,13 @@ def split_run(text: str) -> tuple[str, str]:
     raise ValueError("rendered input has no run command")
 
 
-def data_file(topo: Topology, title: str) -> str:
-    """LAMMPS data file (atom_style molecular) with bonds, angles and a triclinic box."""
+def data_file(topo: Topology, title: str, c_r: float = 0.0) -> str:
+    """LAMMPS data file (atom_style molecular) with bonds, angles and a triclinic box.
+
+    Its ``FibreProps`` section (read with ``read_data ... fix fprops NULL FibreProps``) holds
+    per bead the rotational friction of its forward bond ``rotc`` (uN*mm*s) and the segment
+    flags ``seg`` (bit 0: bonded to tag+1, bit 1: bonded to tag-1).
+    """
     x, img = topo.wrapped()
     lx, ly, lz = topo.box
     out = [
@@ -70,4 +75,8 @@ def data_file(topo: Topology, title: str) -> str:
     if len(topo.angles):
         out += ["", "Angles", ""]
         out += [f"{k + 1} 1 {a + 1} {b + 1} {c + 1}" for k, (a, b, c) in enumerate(topo.angles)]
+    rotc = topo.bond_rotational_friction(c_r)
+    seg = topo.segment_flags()
+    out += ["", "FibreProps", ""]
+    out += [f"{i + 1} {rotc[i]:.12g} {seg[i]}" for i in range(topo.n_atoms)]
     return "\n".join(out) + "\n"

@@ -23,10 +23,11 @@ def open_run(path: str | Path):
 
     path = Path(path)
     summary = json.loads((path / "summary.json").read_text())
+    topo = _mdanalysis_topology(path / "topology.data")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # MDAnalysis warns about missing masses/elements
         u = mda.Universe(
-            str(path / "topology.data"),
+            topo,
             str(path / "traj.lammpsdump"),
             format="LAMMPSDUMP",
             atom_style="id resid type x y z",
@@ -34,6 +35,19 @@ def open_run(path: str | Path):
             dt=summary["dt_s"],
         )
     return u
+
+
+def _mdanalysis_topology(data: Path):
+    """The data file without our FibreProps section (MDAnalysis does not know it)."""
+    import io
+
+    from MDAnalysis.lib.util import NamedStream
+
+    text = data.read_text()
+    cut = text.find("\nFibreProps\n")
+    if cut < 0:
+        return str(data)
+    return NamedStream(io.StringIO(text[: cut + 1]), "topology.data")
 
 
 class FibreOrientation(AnalysisBase):

@@ -68,6 +68,35 @@ class Topology:
             info=dict(info or {}),
         )
 
+    def fragment_sizes(self) -> np.ndarray:
+        """Beads in the bonded chain of each bead (from the bond graph)."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        n, b = self.n_atoms, self.bonds
+        g = coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n))
+        _, labels = connected_components(g, directed=False)
+        return np.bincount(labels)[labels]
+
+    def segment_flags(self) -> np.ndarray:
+        """Per bead: bit 0 = bonded to the next bead (tag+1), bit 1 = bonded to the previous."""
+        seg = np.zeros(self.n_atoms, dtype=np.int64)
+        lo = self.bonds.min(axis=1) if len(self.bonds) else np.zeros(0, int)
+        hi = self.bonds.max(axis=1) if len(self.bonds) else np.zeros(0, int)
+        if np.any(hi - lo != 1):
+            raise ValueError("bonds must join consecutive beads (tags along each fibre)")
+        seg[lo] |= 1
+        seg[hi] |= 2
+        return seg
+
+    def bond_rotational_friction(self, c_r: float) -> np.ndarray:
+        """Per bead: friction c_r*N/(N-1) of its forward bond (0 without one)."""
+        size = self.fragment_sizes()
+        has = (self.segment_flags() & 1).astype(bool)
+        out = np.zeros(self.n_atoms)
+        out[has] = c_r * size[has] / (size[has] - 1)
+        return out
+
     def wrapped(self) -> tuple[np.ndarray, np.ndarray]:
         """Positions wrapped into the box and their integer image flags."""
         img = np.floor(self.positions / self.box).astype(np.int64)

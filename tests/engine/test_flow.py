@@ -50,15 +50,16 @@ def test_rigid_fibre_without_rotational_friction_is_a_material_line(tmp_path, le
     assert phi[-1] < math.radians(20)  # it really rotated a long way
 
 
-@pytest.mark.parametrize("n_seg,G", [(3, 40.0), (7, 80.0),
-                                     pytest.param(15, 16.65, marks=pytest.mark.slow),
-                                     pytest.param(25, 16.65, marks=pytest.mark.slow)])
-def test_jeffery_period_with_rotational_friction(tmp_path, n_seg, G):
+@pytest.mark.parametrize("n_seg,G,fix", [(3, 40.0, "python"), (7, 80.0, "python"), (5, 30.0, "plugin"),
+                                         (12, 40.0, "plugin"),
+                                         pytest.param(15, 16.65, "python", marks=pytest.mark.slow),
+                                         pytest.param(25, 16.65, "plugin", marks=pytest.mark.slow)])
+def test_jeffery_period_with_rotational_friction(tmp_path, n_seg, G, fix):
     """With the rotational bead friction a glass fibre below its buckling stress tumbles
     with the rigid model's T = 2 pi (r + 1/r)/G."""
     T = jeffery_period(n_seg, 0.1, 0.019, G)
     cfg = make_cfg("single-fibre", fibres__length=f"{0.1 * n_seg:.1f} mm", flow__shear_rate=f"{G} 1/s",
-                   fibres__initial_angle="90 deg",
+                   fibres__initial_angle="90 deg", hydro__rotational_friction_fix=fix,
                    run__duration=f"{0.56 * T} s", run__output_interval=f"{T / 400} s")
     sim, out, _ = run_sim(cfg, tmp_path / "run")
     d = read_dump(out / "traj.lammpsdump")
