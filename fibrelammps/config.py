@@ -70,6 +70,8 @@ SCHEMA: dict[str, Field] = {
     "matrix.density": Field("quantity", "0.90 g/cm^3", "matrix density", dim="g/cm^3", positive=True),
     # flow
     "flow.shear_rate": Field("quantity", "16.65 1/s", "shear rate G of u = G*y*e_x", dim="1/s", nonnegative=True),
+    "flow.ramp_time": Field("quantity", "0 s", "time over which the shear rate is raised stepwise from 0 to G (relaxation, paper sec. 5)", dim="s", nonnegative=True),
+    "flow.ramp_steps": Field("int", 10, "number of equal shear-rate steps of the ramp (levels G*k/n, k = 0..n-1)", positive=True),
     # hydrodynamics
     "hydro.rotational_friction": Field("bool", True, "rotational bead friction 8*pi*mu*a^3 (paper eq. 8)"),
     "hydro.rotational_friction_fix": Field("choice", "python", "implementation: 'python' (fix external callback, serial) or 'plugin' (C++ fix fibre/rotfric, MPI, fast)", choices=("python", "plugin"), physics=False),

@@ -113,6 +113,7 @@ class Simulation:
         self._rotfric: RotationalFrictionForce | None = None
         self._tag_index = None
         self.started = None
+        self._rate_now = self.model.phases()[0]["rate"]
 
     # ------------------------------------------------------------------ input
     @property
@@ -144,13 +145,12 @@ class Simulation:
             "angle_coeff": angle_coeff,
             "skin": f"{l:.10g}",
             "comm_cutoff": f"{2.5 * l:.10g}",
-            "shear_rate": f"{m.shear_rate:.12g}",
+            "phases": [{"rate": f"{ph['rate']:.12g}", "steps": ph["steps"]} for ph in m.phases()],
             "seed": m.seed % 900000000 + 1,
             "zeta": f"{m.drag.zeta:.12g}",
             "rotational_friction": self.rotfric_kind or "none",
             "output_every": m.output_every,
             "dt": f"{m.dt:.12g}",
-            "n_steps": m.n_steps,
             "extra_commands": self.extra_commands,
         }
 
@@ -191,7 +191,8 @@ class Simulation:
 
     @property
     def shear_rate_now(self) -> float:
-        return self.model.shear_rate
+        """Shear rate of the current phase, 1/s."""
+        return self._rate_now
 
     # --------------------------------------------------------------- running
     def _start_lammps(self, folder: Path, setup: str):
@@ -256,26 +257,12 @@ class Simulation:
             os.chdir(folder)  # the input names its files relative to the run directory
             self._start_lammps(folder, setup)
             self._write_record(lengths_fh, self._record(0.0))
-            total = m.n_steps
             every = m.output_every
-            while self.state.step < total:
-                n = min(every, total - self.state.step)
-                pre = "yes" if self.state.step == 0 else "no"
-                try:
-                    self.lmp.command(f"run {n} start 0 stop {total} pre {pre} post no")
-                except Exception as exc:  # LAMMPS' own error: lost or stretched-apart atoms
-                    t_fail = (self.state.step + n) * m.dt
-                    raise SimulationUnstable(
-                        f"LAMMPS stopped before t = {t_fail:.6g} s ({str(exc).splitlines()[0]}); the run went "
-                        f"unstable: reduce run.timestep (stability limit "
-                        f"{self.model.timestep.stability_limit:.3g} s) or numerics.safety"
-                    ) from None
-                self.state.step += n
-                t = self.state.step * m.dt
-                self.state.max_bond_strain = max(self.state.max_bond_strain, self._check(t))
-                if self.state.step % every == 0 or self.state.step == total:
-                    self._write_record(lengths_fh, self._record(t))
-                bar.update(min(t, m.duration) - bar.n)
+            for k, ph in enumerate(m.phases()):
+                if self.state.step >= ph["stop"]:
+                    continue
+                self._start_phase(k, ph)
+                self._run_phase(ph, every, lengths_fh, bar)
             status = "complete"
         except SimulationUnstable:
             status = "unstable"
@@ -293,6 +280,37 @@ class Simulation:
                 self.final_path = self.rundir.fail(status)
         self.final_path = self.rundir.commit()
         return self.final_path
+
+    def _start_phase(self, k: int, ph: dict) -> None:
+        """Switch the shear rate (a new fix deform measures tilt from the phase start)."""
+        self._rate_now = ph["rate"]
+        if k > 0:
+            self.lmp.command("unfix flow")
+            self.lmp.command(f"fix flow all deform 1 xy erate {ph['rate']:.12g} remap x flip yes")
+        self._phase_fresh = True
+
+    def _run_phase(self, ph: dict, every: int, lengths_fh, bar) -> None:
+        m = self.model
+        while self.state.step < ph["stop"]:
+            # chunks end at outputs and at the phase end
+            n = min(every - self.state.step % every, ph["stop"] - self.state.step)
+            pre = "yes" if self._phase_fresh else "no"
+            self._phase_fresh = False
+            try:
+                self.lmp.command(f"run {n} start {ph['start']} stop {ph['stop']} pre {pre} post no")
+            except Exception as exc:  # LAMMPS' own error: lost or stretched-apart atoms
+                t_fail = (self.state.step + n) * m.dt
+                raise SimulationUnstable(
+                    f"LAMMPS stopped before t = {t_fail:.6g} s ({str(exc).splitlines()[0]}); the run went "
+                    f"unstable: reduce run.timestep (stability limit "
+                    f"{self.model.timestep.stability_limit:.3g} s) or numerics.safety"
+                ) from None
+            self.state.step += n
+            t = self.state.step * m.dt
+            self.state.max_bond_strain = max(self.state.max_bond_strain, self._check(t))
+            if self.state.step % every == 0:
+                self._write_record(lengths_fh, self._record(t))
+            bar.update(min(t, m.duration) - bar.n)
 
     def _write_record(self, fh, row):
         fh.write(f"{row['time_s']:.10g},{row['n_fibres']},{row['Ln_mm']:.10g},{row['Lw_mm']:.10g}\n")

@@ -66,6 +66,27 @@ class Model:
         """Mass of one rod segment, g (not used by the overdamped update; kept physical)."""
         return self.fibre_density * math.pi * self.diameter**2 / 4.0 * self.segment_length
 
+    def phases(self) -> list[dict]:
+        """Shear-rate schedule: [{"rate": 1/s, "start": step, "stop": step}, ...].
+
+        With ``flow.ramp_time`` > 0 the rate is raised stepwise, G*k/n for k = 0..n-1 during
+        the ramp (each level ramp_time/n long; the first is rest, a relaxation), then held at G.
+        """
+        total = self.n_steps
+        ramp = self.extras.get("ramp_time", 0.0)
+        n = self.extras.get("ramp_steps", 1)
+        bounds, rates = [0], []
+        if ramp > 0 and self.shear_rate > 0:
+            for k in range(n):
+                end = min(total, int(round((k + 1) * ramp / n / self.dt)))
+                if end > bounds[-1]:
+                    bounds.append(end)
+                    rates.append(self.shear_rate * k / n)
+        if bounds[-1] < total:
+            bounds.append(total)
+            rates.append(self.shear_rate)
+        return [{"rate": r, "start": a, "stop": b, "steps": b - a} for r, a, b in zip(rates, bounds[:-1], bounds[1:])]
+
     def describe(self) -> dict:
         """Derived numbers, for provenance and the CLI."""
         return {
@@ -81,6 +102,7 @@ class Model:
             "timestep_safety": self.timestep.safety,
             "n_steps": self.n_steps,
             "output_every_steps": self.output_every,
+            "shear_rate_phases": self.phases(),
         }
 
 
@@ -139,4 +161,5 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
         duration=to_model(v["run.duration"]),
         output_interval=to_model(v["run.output_interval"]),
         seed=int(v["run.seed"]),
+        extras={"ramp_time": to_model(v["flow.ramp_time"]), "ramp_steps": int(v["flow.ramp_steps"])},
     )

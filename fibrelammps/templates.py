@@ -25,11 +25,11 @@ def render(template: str, **context) -> str:
 
 
 def split_run(text: str) -> tuple[str, str]:
-    """Split a rendered input into its set-up part and the final ``run`` line."""
+    """Split a rendered input into its set-up part (before the first ``run``) and the rest."""
     lines = text.rstrip("\n").split("\n")
-    for k in range(len(lines) - 1, -1, -1):
-        if lines[k].strip().startswith("run "):
-            return "\n".join(lines[:k]) + "\n", lines[k]
+    for k, line in enumerate(lines):
+        if line.strip().startswith("run "):
+            return "\n".join(lines[:k]) + "\n", "\n".join(lines[k:]) + "\n"
     raise ValueError("rendered input has no run command")
 
 

@@ -87,3 +87,29 @@ def test_fibre_straddling_the_y_boundary_moves_like_one_in_the_middle(tmp_path):
     rel_b = b - b[:, 3:4, :]
     assert np.max(np.abs(rel_a - rel_b)) < 1e-7  # mm; the dump keeps 10 significant digits
     assert np.ptp(fibre_angle_xy(a)) > 0.3
+
+
+def test_shear_rate_ramp_is_stepwise_and_the_input_replays_it(tmp_path):
+    """flow.ramp_time: levels G*k/n for k = 0..n-1, then G; free beads see the integrated strain."""
+    rng = np.random.default_rng(5)
+    box = np.array([1.5, 1.0, 0.8])
+    pos = rng.uniform(0, 1, (20, 3)) * box
+    topo = Topology.from_chains([p[None, :] for p in pos], box, 1e-7)
+    G, ramp, n = 20.0, 0.1, 4
+    cfg = make_cfg("single-fibre", fibres__length="0.1 mm", flow__shear_rate=f"{G} 1/s",
+                   flow__ramp_time=f"{ramp} s", flow__ramp_steps=n, run__duration="0.2 s",
+                   run__output_interval="0.0025 s", hydro__rotational_friction=False)
+    sim, out, _ = run_sim(cfg, tmp_path / "run", topology=topo)
+    phases = sim.model.phases()
+    assert [p["rate"] for p in phases] == pytest.approx([0, 5, 10, 15, 20])
+    d = read_dump(out / "traj.lammpsdump")
+    t = d.steps * sim.model.dt
+    x = d.positions()
+    # strain(t): integral of the staircase
+    edges = np.array([p["start"] for p in phases] + [phases[-1]["stop"]]) * sim.model.dt
+    rates = np.array([p["rate"] for p in phases])
+    strain = np.array([np.sum(rates * np.clip(tt - edges[:-1], 0, np.diff(edges))) for tt in t])
+    expect = x[0][None, :, 0] + strain[:, None] * x[0][None, :, 1]
+    assert np.max(np.abs(x[:, :, 0] - expect)) < 1e-9
+    text = (out / "in.lammps").read_text()
+    assert text.count("\nrun ") == len(phases) and "erate 15" in text
