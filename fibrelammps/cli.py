@@ -24,9 +24,9 @@ def _resolve(target: str | None, sets: list[str]):
 
 
 def _derived(cfg):
-    from .model import build_model
+    from .engine import scene_model
 
-    return build_model(cfg).describe()
+    return scene_model(cfg).describe()
 
 
 def cmd_config(args) -> int:

@@ -64,6 +64,9 @@ SCHEMA: dict[str, Field] = {
     "fibres.density": Field("quantity", "2.55 g/cm^3", "fibre (glass) density", dim="g/cm^3", positive=True),
     "fibres.weight_fraction": Field("float", 0.30, "fibre weight fraction (0-1, or a string like '30 %')", lo=0.0, hi=1.0),
     "fibres.initial_angle": Field("quantity", "90 deg", "single-fibre: angle to the flow direction x in the x-y shear plane", dim="deg"),
+    "fibres.orientation": Field("choice", "isotropic", "couette: initial orientation state", choices=("isotropic", "aligned", "planar")),
+    "fibres.max_joint_angle": Field("quantity", "0.5 rad", "couette: largest joint angle allowed when placing fibres (critical-angle placement)", dim="rad", positive=True),
+    "fibres.min_gap": Field("quantity", "0.2 um", "couette: smallest surface gap between placed fibres", dim="mm", nonnegative=True),
     "fibres.position": Field("vector", "centre", "single-fibre: centre of the fibre, three lengths or 'centre'"),
     # matrix
     "matrix.viscosity": Field("quantity", "200 Pa*s", "matrix (melt) viscosity mu", dim="Pa*s", positive=True),
@@ -79,6 +82,12 @@ SCHEMA: dict[str, Field] = {
     "bending.style": Field("choice", "exact", "joint moment: 'exact' M = alpha*EI/l (plugin) or 'cosine' (LAMMPS, K sin alpha)", choices=("exact", "cosine")),
     # cell
     "cell.size": Field("vector", "auto", "periodic cell edge lengths Lx, Ly, Lz, or 'auto'"),
+    "cell.aspect": Field("ratios", "auto", "couette: edge ratios [ax, ay, az] of the cell (volume from the fraction), or 'auto' (Lx = 1.2 fibre lengths, Ly = Lz)"),
+    # contacts
+    "contact.A": Field("quantity", "500 uN", "excluded-volume force constant A of F = A exp(-B(2d/D - 2)) (a force; the paper's 250-1665 read as uN)", dim="uN", nonnegative=True),
+    "contact.B": Field("float", 2.0, "excluded-volume decay constant B", lo=0.0, hi=100.0),
+    "contact.friction": Field("float", 0.0, "Coulomb friction coefficient mu_f between fibres (eq. 15; the paper gives no value)", nonnegative=True, hi=10.0),
+    "contact.cutoff": Field("float", 1.0e-4, "contact force cut off where F/A falls below this", lo=0.0, hi=0.1),
     # run
     "run.duration": Field("quantity", "1 s", "simulated time", dim="s", positive=True),
     "run.timestep": Field("quantity", "auto", "time step, or 'auto' (derived from the stability limits)", dim="s", positive=True, auto=True),
@@ -103,6 +112,8 @@ def _fmt_allowed(f: Field) -> str:
         return "one of " + ", ".join(repr(c) for c in f.choices)
     if f.kind == "vector":
         return "'auto'/'centre' or a list of three lengths such as ['2 mm', '2 mm', '2 mm']"
+    if f.kind == "ratios":
+        return "'auto' or three positive numbers"
     return {"int": "an integer", "float": "a number", "bool": "true or false", "str": "a string"}[f.kind]
 
 
@@ -171,6 +182,8 @@ def _parse_number(key: str, f: Field, value: Any):
     if not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ConfigError(f"{key}: expected a number, got {value!r}")
     value = float(value)
+    if f.nonnegative and value < 0:
+        raise ConfigError(f"{key}: must not be negative, got {value!r}")
     if f.lo is not None and not (value > f.lo):
         raise ConfigError(f"{key}: must be greater than {f.lo:g}, got {value!r}")
     if f.hi is not None and not (value <= f.hi):
@@ -198,6 +211,13 @@ def parse_value(key: str, value: Any):
         return value
     if f.kind == "vector":
         return _parse_vector(key, value)
+    if f.kind == "ratios":
+        if value == "auto":
+            return value
+        if (not isinstance(value, list) or len(value) != 3
+                or not all(isinstance(a, (int, float)) and not isinstance(a, bool) and a > 0 for a in value)):
+            raise ConfigError(f"{key}: expected 'auto' or three positive numbers like [2, 1, 1], got {value!r}")
+        return [float(a) for a in value]
     if f.kind == "str":
         if not isinstance(value, str):
             raise ConfigError(f"{key}: expected a string, got {value!r}")

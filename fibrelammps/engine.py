@@ -77,6 +77,13 @@ def length_averages(lengths: np.ndarray) -> tuple[int, float, float]:
     return n, s / n, float(np.sum(lengths**2)) / s
 
 
+def scene_model(cfg: Config) -> Model:
+    """The model of a config, with the stability limits its scene adds (contacts ...)."""
+    model = build_model(cfg)
+    extra = SCENES[cfg.values["scene"]].timestep_limits(cfg, model)
+    return build_model(cfg, extra_limits=extra) if extra else model
+
+
 class Simulation:
     """One run of a scene.
 
@@ -100,7 +107,7 @@ class Simulation:
                  topology=None, extra_commands=None):
         self.cfg = cfg
         self.scene = SCENES[cfg.values["scene"]]
-        self.model: Model = build_model(cfg)
+        self.model: Model = scene_model(cfg)
         self.rundir = RunDir(Path(run_dir) if run_dir else default_run_dir(cfg))
         self.progress = progress
         self.lammps_args = list(lammps_args or [])
@@ -127,13 +134,13 @@ class Simulation:
         names = ["angle_fibre_bend"] if self.model.bending.style == "exact" else []
         if self.rotfric_kind == "plugin":
             names.append("fix_fibre_rotfric")
-        return names
+        return names + self.scene.plugins(self.cfg)
 
     def template_context(self) -> dict:
         m = self.model
         l = m.segment_length
         angle_style, angle_coeff = m.bending.lammps_style()
-        return {
+        ctx = {
             "version": __version__,
             "scene": self.scene.name,
             "config_hash": self.cfg.physics_hash(),
@@ -153,6 +160,8 @@ class Simulation:
             "dt": f"{m.dt:.12g}",
             "extra_commands": self.extra_commands,
         }
+        ctx.update(self.scene.context(self.cfg, m))
+        return ctx
 
     def render_input(self) -> str:
         return tpl.render(self.scene.template, **self.template_context())

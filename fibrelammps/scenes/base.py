@@ -117,6 +117,18 @@ class Scene:
     def build(self, cfg: Config, model, rng: np.random.Generator) -> Topology:
         raise NotImplementedError
 
+    def timestep_limits(self, cfg: Config, model) -> dict:
+        """Extra stability limits (s) this scene's physics adds (contacts ...)."""
+        return {}
+
+    def context(self, cfg: Config, model) -> dict:
+        """Extra template variables of this scene."""
+        return {}
+
+    def plugins(self, cfg: Config) -> list:
+        """Extra plugins this scene's input loads."""
+        return []
+
 
 def cell_size(cfg: Config, default) -> np.ndarray:
     from ..units import to_model

@@ -20,14 +20,20 @@ apart along the chain (a bent fibre can touch itself, or its own periodic image)
 
 Method
 ------
-:func:`pack_fibres` grows the fibres one after the other, bond by bond.  Each new bond
-is chosen among candidate directions inside the cone of half-angle
-``max_joint_angle`` around the previous bond; the fibre prefers its own target
-direction (drawn from the requested orientation distribution) and bends only where
-another fibre is in the way.  All candidates of one step are tested together, with
-matrix algebra, against the pieces found in the neighbouring cells of a cell list.
-A fibre that runs into a dead end backs up a few bonds, and after repeated dead
-ends it is removed and started again elsewhere.
+:func:`pack_fibres` grows all fibres together, bond by bond: every fibre starts at a
+random point along its own target direction (drawn from the requested orientation
+distribution), then in each round every unfinished fibre, in random order, adds one
+bond.  The new bond is chosen among candidate directions inside the cone of
+half-angle ``max_joint_angle`` around the previous bond.  A fibre goes straight on
+while it stays within one joint angle of its target and turns back toward it
+otherwise; it bends away only where another piece is in the way.  Candidates are
+ranked by a straight look-ahead probe one bond long (a free probe makes a dead end
+at the next step unlikely), then by room to spare, then by the smallest turn.  All
+candidates of a step are tested together, with matrix algebra, against the pieces
+that a cell list finds near the cone.  A fibre that meets a dead end backs up a few
+bonds; after repeated dead ends without progress it is removed and started again
+elsewhere.  Growing all fibres together means no fibre has to thread its whole
+length through an almost full box, which is what makes sequential placement stall.
 
 :func:`min_surface_gap` is an independent check: it builds the pieces again from the
 bead positions, prunes pairs with a periodic KD-tree and measures every remaining
@@ -56,9 +62,9 @@ __all__ = [
 #: Densest packing of parallel cylinders; no request above it can succeed.
 _MAX_CYLINDER_FRACTION = math.pi / (2.0 * math.sqrt(3.0))
 
-#: Spread of the "aligned" start directions about +/-x: the transverse components of
+#: Spread of the "aligned" target directions about +/-x: the transverse components of
 #: the direction are Gaussian with this standard deviation before normalising, which
-#: gives <cos^2> = a_xx of about 0.85.
+#: gives a_xx = 0.85 for the targets (0.86-0.87 measured on the bonds of a 13 vol% packing).
 _ALIGNED_SPREAD = 0.32
 
 #: Joints are bent to at most ``max_joint_angle * (1 - _ANGLE_MARGIN)`` so that the
@@ -153,14 +159,18 @@ def segment_distance(p0, p1, q0, q1):
         ``(...)`` parameter in ``[0, 1]`` of the closest point ``p0 + s (p1 - p0)``.
     t : numpy.ndarray
         ``(...)`` parameter in ``[0, 1]`` of the closest point ``q0 + t (q1 - q0)``.
-        Where the closest points are not unique (parallel overlapping segments) one
-        valid pair is returned.
+        Where the closest points are not unique (parallel overlapping segments, or a
+        point segment) one valid pair is returned.
 
     Notes
     -----
-    Closest points of two segments after Ericson, *Real-Time Collision Detection*
-    (2005), section 5.1.9: the unconstrained minimiser for ``s`` is clamped, ``t``
-    follows from ``s``, and ``s`` is recomputed where ``t`` had to be clamped.
+    Five candidate pairs ``(s, t)`` are evaluated and the closest is kept: the
+    interior solution with clamping after Ericson, *Real-Time Collision Detection*
+    (2005), section 5.1.9 (with the denominator ``|d1 x d2|^2`` taken from the cross
+    product, free of cancellation), and the four end-point-to-segment projections.
+    Every candidate is a true pair of points on the segments, and for parallel,
+    nearly parallel and degenerate segments an end-point projection is exact, so the
+    result is accurate to rounding in all cases.
     """
     p0, p1, q0, q1 = np.broadcast_arrays(
         *(np.asarray(x, dtype=np.float64) for x in (p0, p1, q0, q1))
@@ -172,43 +182,46 @@ def segment_distance(p0, p1, q0, q1):
     r = p0 - q0
     a = np.einsum("...i,...i->...", d1, d1)
     e = np.einsum("...i,...i->...", d2, d2)
-    f = np.einsum("...i,...i->...", d2, r)
-    c = np.einsum("...i,...i->...", d1, r)
     b = np.einsum("...i,...i->...", d1, d2)
+    c = np.einsum("...i,...i->...", d1, r)
+    f = np.einsum("...i,...i->...", d2, r)
+    n = np.cross(d1, d2)
+    den = np.einsum("...i,...i->...", n, n)
+    a_safe = np.where(a > 0.0, a, 1.0)
+    e_safe = np.where(e > 0.0, e, 1.0)
+    skew = den > 0.0
 
-    # Degeneracy thresholds relative to the size of the problem.
-    scale = np.maximum.reduce([a, e, np.einsum("...i,...i->...", r, r), np.ones_like(a) * 1e-300])
-    tiny = 1e-28 * scale
-    p_point = a <= tiny
-    q_point = e <= tiny
-    a_safe = np.where(p_point, 1.0, a)
-    e_safe = np.where(q_point, 1.0, e)
-
-    denom = a * e - b * b
-    parallel = denom <= 1e-14 * a_safe * e_safe
+    # Interior solution, clamped (Ericson).
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(parallel, 0.0, (b * f - c * e) / np.where(parallel, 1.0, denom))
-    s = np.clip(s, 0.0, 1.0)
-    t = (b * s + f) / e_safe
-    t_low = t < 0.0
-    t_high = t > 1.0
-    t = np.clip(t, 0.0, 1.0)
-    s = np.where(t_low, np.clip(-c / a_safe, 0.0, 1.0), s)
-    s = np.where(t_high, np.clip((b - c) / a_safe, 0.0, 1.0), s)
+        s_i = np.where(skew, (b * f - c * e) / np.where(skew, den, 1.0), 0.0)
+    s_i = np.clip(s_i, 0.0, 1.0)
+    t_raw = (b * s_i + f) / e_safe
+    t_i = np.clip(t_raw, 0.0, 1.0)
+    s_i = np.where(t_raw < 0.0, np.clip(-c / a_safe, 0.0, 1.0), s_i)
+    s_i = np.where(t_raw > 1.0, np.clip((b - c) / a_safe, 0.0, 1.0), s_i)
 
-    # Degenerate cases.
-    s_q_point = np.clip(-c / a_safe, 0.0, 1.0)  # closest point of p-segment to point q0
-    t_p_point = np.clip(f / e_safe, 0.0, 1.0)  # closest point of q-segment to point p0
-    both = p_point & q_point
-    s = np.where(q_point & ~p_point, s_q_point, s)
-    t = np.where(q_point & ~p_point, 0.0, t)
-    s = np.where(p_point & ~q_point, 0.0, s)
-    t = np.where(p_point & ~q_point, t_p_point, t)
-    s = np.where(both, 0.0, s)
-    t = np.where(both, 0.0, t)
-
-    diff = r + s[..., None] * d1 - t[..., None] * d2
-    d = np.sqrt(np.einsum("...i,...i->...", diff, diff))
+    zero = np.zeros_like(a)
+    one = np.ones_like(a)
+    s_all = np.stack([
+        s_i,
+        zero,  # p0 against segment q
+        one,  # p1 against segment q
+        np.clip(-c / a_safe, 0.0, 1.0),  # q0 against segment p
+        np.clip((b - c) / a_safe, 0.0, 1.0),  # q1 against segment p
+    ])
+    t_all = np.stack([
+        t_i,
+        np.clip(f / e_safe, 0.0, 1.0),
+        np.clip((b + f) / e_safe, 0.0, 1.0),
+        zero,
+        one,
+    ])
+    diff = r[None] + s_all[..., None] * d1[None] - t_all[..., None] * d2[None]
+    dist2 = np.einsum("...i,...i->...", diff, diff)
+    k = np.argmin(dist2, axis=0)[None]
+    d = np.sqrt(np.take_along_axis(dist2, k, axis=0)[0])
+    s = np.take_along_axis(s_all, k, axis=0)[0]
+    t = np.take_along_axis(t_all, k, axis=0)[0]
     return d, s, t
 
 
@@ -402,34 +415,77 @@ def _perp_basis(axis):
     return np.array(e1), np.array(e2)
 
 
-def _piece_distance_sq(ca, ua, cb, ub):
-    """Squared centre-line distances between two sets of pieces, ``(K, M)``.
+def _candidate_clearance_sq(ca, T, half, nb_c, nb_h):
+    """Squared centre-line distance from each candidate piece to its nearest neighbour.
 
-    Pieces are given in centre form, ``c + s u`` with ``s`` in ``[-1, 1]`` (``u`` is
-    the half-vector, non-zero).  All dot products come from matrix products, so no
-    ``(K, M, 3)`` array is formed.  This is the placer's own test; the public
-    :func:`segment_distance` is kept for the independent check.
+    This is the placer's own overlap test (the public :func:`segment_distance`
+    serves the independent check).
+
+    Parameters
+    ----------
+    ca : numpy.ndarray
+        ``(R, 3)`` candidate piece centres, mm.
+    T : numpy.ndarray
+        ``(R, 3)`` unit candidate directions; piece ``i`` is ``ca[i] + sigma T[i]``
+        for ``|sigma| <= half[i]``.
+    half : numpy.ndarray
+        ``(R, 1)`` candidate half-lengths, mm (> 0).
+    nb_c, nb_h : numpy.ndarray
+        ``(M, 3)`` neighbour piece centres and half-vectors (non-zero), mm; the
+        piece is ``nb_c + t nb_h`` for ``t`` in ``[-1, 1]``.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(R,)`` smallest squared distance, mm^2.
+
+    Notes
+    -----
+    The closest points follow Ericson's clamping order (``sigma`` from the
+    unconstrained minimum, then ``t`` from ``sigma``, then ``sigma`` again where
+    ``t`` was clamped).  For parallel pieces the unconstrained ``sigma`` is pushed to
+    an end of the piece, which the clamping then corrects.  All dot products come
+    from four small matrix products; no ``(R, M, 3)`` array is formed.
     """
-    uu = np.einsum("ij,ij->i", ua, ua)[:, None]
-    vv = np.einsum("ij,ij->i", ub, ub)[None, :]
-    uv = ua @ ub.T
-    ru = np.einsum("ij,ij->i", ca, ua)[:, None] - ua @ cb.T
-    rv = ca @ ub.T - np.einsum("ij,ij->i", cb, ub)[None, :]
-    rr = (
-        np.einsum("ij,ij->i", ca, ca)[:, None]
-        + np.einsum("ij,ij->i", cb, cb)[None, :]
-        - 2.0 * (ca @ cb.T)
-    )
-    uuvv = uu * vv
-    den = uuvv - uv * uv
-    skew = den > 1e-12 * uuvv
-    s = np.where(skew, (uv * rv - vv * ru) / np.where(skew, den, 1.0), 0.0)
-    np.clip(s, -1.0, 1.0, out=s)
-    t_raw = (rv + s * uv) / vv
-    t = np.clip(t_raw, -1.0, 1.0)
-    s = np.where(t != t_raw, np.clip((t * uv - ru) / uu, -1.0, 1.0), s)
-    d2 = rr + 2.0 * s * ru - 2.0 * t * rv + s * s * uu - 2.0 * s * t * uv + t * t * vv
-    return d2
+    TV = T @ nb_h.T
+    TB = T @ nb_c.T
+    CV = ca @ nb_h.T
+    CB = ca @ nb_c.T
+    vv = np.einsum("ij,ij->i", nb_h, nb_h)
+    # r = c - b:  r.T = c.T - b.T,  r.V = c.V - b.V,  |r|^2 = |c|^2 + |b|^2 - 2 c.b
+    rT = np.einsum("ij,ij->i", ca, T)[:, None] - TB
+    rv = CV - np.einsum("ij,ij->i", nb_c, nb_h)
+    rr = np.einsum("ij,ij->i", ca, ca)[:, None] + np.einsum("ij,ij->i", nb_c, nb_c)
+    rr -= 2.0 * CB
+    den = TV * TV
+    np.subtract(vv, den, out=den)
+    np.maximum(den, 1e-12 * vv, out=den)
+    sg = TV * rv
+    sg -= rT * vv
+    sg /= den
+    lo = -half
+    np.clip(sg, lo, half, out=sg)
+    t = sg * TV
+    t += rv
+    t *= 1.0 / vv
+    t_c = np.clip(t, -1.0, 1.0)
+    moved = t_c != t
+    if moved.any():
+        alt = t_c * TV
+        alt -= rT
+        np.clip(alt, lo, half, out=alt)
+        sg = np.where(moved, alt, sg)
+    # |r + sigma T - t V|^2
+    d2 = 2.0 * rT
+    d2 += sg
+    d2 -= 2.0 * t_c * TV
+    d2 *= sg
+    e = t_c * vv
+    e -= 2.0 * rv
+    e *= t_c
+    d2 += e
+    d2 += rr
+    return d2.min(axis=1)
 
 
 class _CellList:
@@ -509,13 +565,17 @@ class _Placer:
     n_start_dirs = 24
     start_tries = 20
     #: dead ends (without new progress) before a fibre is removed and started again
-    max_dead_ends = 30
+    max_dead_ends = 15
     #: restarts before a fibre draws a new target direction
     restarts_per_target = 2
     #: room to spare (in diameters) that makes a candidate "comfortable"
     comfort = 0.25
     #: most bonds removed after a dead end
-    max_back = 3
+    max_back = 5
+    #: a fibre goes straight on while within this many joint angles of its target
+    drift = 1.0
+    #: length of the straight look-ahead probe beyond a new bond, in bond lengths
+    probe = 1.0
 
     def __init__(self, n_fibres, n_beads, length, diam, box, alpha, orientation, gap,
                  rng, max_seconds, t_start):
@@ -526,6 +586,7 @@ class _Placer:
         self.box = box
         self.alpha = alpha * (1.0 - _ANGLE_MARGIN)
         self.cos_alpha = math.cos(self.alpha)
+        self.drift_tol = self.drift * self.alpha
         self.orientation = orientation
         self.rng = rng
         self.deadline = t_start + max_seconds
@@ -556,12 +617,14 @@ class _Placer:
         self.start_reach = 0.5 * (spans[-1][1] - spans[0][0])
         # Later bonds: the bond piece, and for the last bond also the end half piece.
         self.mid_spans = [(0.0, length)]
+        if self.probe > 0.0:
+            self.mid_spans.append((length, length + self.probe * length))
         self.end_spans = [(0.0, length), (length, length + hl)]
         # Candidates of a step lie in the cone around the previous bond; bound them by a
         # sphere around the point half-way along the cone axis when that is smaller.
         self.axis_centred = self.cos_alpha > 0.25
         f = math.sqrt(1.25 - self.cos_alpha) if self.axis_centred else 1.0
-        self.mid_reach = f * length
+        self.mid_reach = f * self.mid_spans[-1][1]
         self.end_reach = f * 1.5 * length
         reach = max(self.start_reach, self.mid_reach, self.end_reach)
         self.cells = _CellList(box, reach + self.h_max + self.clear + 1e-9, n_ids)
@@ -594,6 +657,15 @@ class _Placer:
              + np.outer(sin_t * np.sin(phi), e2))
         d /= np.sqrt(np.einsum("ij,ij->i", d, d))[:, None]
         return d
+
+    def _preferred(self, t_prev, target):
+        """Straight on while within ``drift * alpha`` of the target, else turn toward it."""
+        if self.drift_tol > 0.0:
+            c = float(t_prev @ target)
+            w = target - c * t_prev
+            if math.atan2(math.sqrt(float(w @ w)), c) <= self.drift_tol:
+                return t_prev.copy()
+        return self._toward(t_prev, target)
 
     def _toward(self, t_prev, target):
         """Direction closest to ``target`` within the joint cone around ``t_prev``."""
@@ -629,39 +701,69 @@ class _Placer:
             return rel[keep], self.half[ids[keep]]
         return np.empty((0, 3)), np.empty((0, 3))
 
-    def _clearance_sq(self, dirs, spans, base, nb_c, nb_h):
-        """Smallest squared distance of each candidate to the neighbour pieces.
+    def _clearance_sq(self, dirs, spans, base, axis, nb_c, nb_h):
+        """Smallest squared distance of each candidate piece to the neighbour pieces.
 
         Candidate ``i`` is made of the pieces ``base + [a, b] * dirs[i]`` for each
-        ``(a, b)`` in ``spans``; ``base`` is its origin relative to the query centre.
+        ``(a, b)`` in ``spans``; ``base`` is its origin relative to the query centre
+        and every candidate direction lies within the joint cone around ``axis``.
+        Returns ``(K, len(spans))``, mm^2.
+
+        Few candidates are tested in one call against all neighbours (call overhead
+        dominates); many are tested span by span, each against the neighbours near
+        the sphere that bounds that span over the whole cone.
         """
         k = dirs.shape[0]
         self.attempts += k
+        n = len(spans)
         if nb_c.shape[0] == 0:
-            return np.full(k, np.inf)
-        if len(spans) == 1:
-            a, b = spans[0]
-            ca = base + (0.5 * (a + b)) * dirs
-            ua = (0.5 * (b - a)) * dirs
-        else:
-            mids = np.array([0.5 * (a + b) for a, b in spans])
-            halves = np.array([0.5 * (b - a) for a, b in spans])
-            ca = (base + dirs[:, None, :] * mids[None, :, None]).reshape(-1, 3)
-            ua = (dirs[:, None, :] * halves[None, :, None]).reshape(-1, 3)
-        d2 = _piece_distance_sq(ca, ua, nb_c, nb_h)
-        return d2.reshape(k, -1).min(axis=1)
+            return np.full((k, n), np.inf)
+        if k <= 4:
+            mids = np.repeat([0.5 * (a + b) for a, b in spans], k)[:, None]
+            halves = np.repeat([0.5 * (b - a) for a, b in spans], k)[:, None]
+            T = np.tile(dirs, (n, 1)) if n > 1 else dirs
+            d2 = _candidate_clearance_sq(base + mids * T, T, halves, nb_c, nb_h)
+            return d2.reshape(n, k).T
+        out = np.full((k, n), np.inf)
+        ca = self.cos_alpha
+        slack = self.h_max + self.clear
+        for j, (a, b) in enumerate(spans):
+            m = 0.5 * (a + b)
+            # farthest point of the piece from m*axis over the cone: an end point
+            radius = math.sqrt(max(e * e + m * m - 2.0 * e * m * (ca if e * m > 0.0 else 1.0)
+                                   for e in (a, b)))
+            o = base + m * axis
+            rel = nb_c - o
+            lim = radius + slack
+            sel = np.einsum("ij,ij->i", rel, rel) < lim * lim
+            if sel.any():
+                half = np.full((k, 1), 0.5 * (b - a))
+                out[:, j] = _candidate_clearance_sq((base - o) + m * dirs, dirs, half,
+                                                    rel[sel], nb_h[sel])
+        return out
 
-    def _choose(self, dirs, clear_sq, target):
+    def _choose(self, dirs, cl, n_real, pref):
         """Index of the chosen candidate, or -1 if all are blocked.
 
-        Among the candidates with some room to spare the one closest to the target
-        direction wins; if none has room to spare, the clearest valid one.
+        ``cl`` holds the squared clearances of the real pieces (first ``n_real``
+        columns) and of the look-ahead probe (the rest).  Preference goes to free
+        probes, then to room to spare, then to the smallest turn away from ``pref``.
         """
-        comfy = clear_sq >= self.comfort_sq
-        if comfy.any():
-            return int(np.argmax(np.where(comfy, dirs @ target, -np.inf)))
-        i = int(np.argmax(clear_sq))
-        return i if clear_sq[i] >= self.clear_sq else -1
+        real = cl[:, :n_real].min(axis=1)
+        ok = real >= self.clear_sq
+        if not ok.any():
+            return -1
+        comfy = ok & (real >= self.comfort_sq)
+        if cl.shape[1] > n_real:
+            safe = ok & (cl[:, n_real:].min(axis=1) >= self.clear_sq)
+            masks = (safe & comfy, safe, comfy)
+        else:
+            masks = (comfy,)
+        score = dirs @ pref
+        for mask in masks:
+            if mask.any():
+                return int(np.argmax(np.where(mask, score, -np.inf)))
+        return int(np.argmax(real))
 
     # -- bookkeeping -----------------------------------------------------------------
 
@@ -683,8 +785,8 @@ class _Placer:
             c = _wrap(self.rng.random(3) * self.box, self.box)
             nb_c, nb_h = self._neighbours(c, self.start_reach, fibre, None)
             dirs = np.vstack([target, self._cone(target, self.n_start_dirs - 1)])
-            cl = self._clearance_sq(dirs, self.start_rel, np.zeros(3), nb_c, nb_h)
-            i = self._choose(dirs, cl, target)
+            cl = self._clearance_sq(dirs, self.start_rel, np.zeros(3), target, nb_c, nb_h)
+            i = self._choose(dirs, cl, len(self.start_rel), target)
             if i < 0:
                 continue
             t0 = dirs[i].copy()
@@ -704,6 +806,7 @@ class _Placer:
         l = self.l
         last = k == self.N - 2
         spans = self.end_spans if last else self.mid_spans
+        n_real = 2 if last else 1
         reach = self.end_reach if last else self.mid_reach
         origin = self.positions[fibre, k]
         t_prev = self.bonds[fibre, k - 1]
@@ -713,14 +816,14 @@ class _Placer:
             base = np.zeros(3)
         centre = _wrap(origin - base, self.box)
         nb_c, nb_h = self._neighbours(centre, reach, fibre, k)
-        pref = self._toward(t_prev, target)
-        cl = self._clearance_sq(pref[None, :], spans, base, nb_c, nb_h)
-        if cl[0] >= self.clear_sq:
+        pref = self._preferred(t_prev, target)
+        cl = self._clearance_sq(pref[None, :], spans, base, t_prev, nb_c, nb_h)
+        if cl.min() >= self.clear_sq:
             t = pref
         else:
-            dirs = self._cone(t_prev, self.n_candidates)
-            cl = self._clearance_sq(dirs, spans, base, nb_c, nb_h)
-            i = self._choose(dirs, cl, target)
+            dirs = np.vstack([pref, self._cone(t_prev, self.n_candidates - 1)])
+            cl = self._clearance_sq(dirs, spans, base, t_prev, nb_c, nb_h)
+            i = self._choose(dirs, cl, n_real, pref)
             if i < 0:
                 return False
             t = dirs[i]
@@ -775,7 +878,10 @@ class _Placer:
                     self._drop(f, j)
                 k[f] = kf - back
             active = np.flatnonzero(k < done_k)
-        return self.positions, self.directions
+        # Move each fibre by a lattice vector so that its first bead lies in the box.
+        pos = self.positions
+        pos -= (self.box * np.floor(pos[:, :1, :] / self.box))
+        return pos, self.directions
 
 
 # --------------------------------------------------------------------------------------

@@ -1,0 +1,130 @@
+"""``couette``: the paper's shear cell — a dense suspension of bent-placed fibres in a
+periodic Lees-Edwards cell, with segment-segment contacts (eq. 13-15).
+
+The fibre volume fraction follows from the weight fraction and the two densities; the
+cell volume from the fibre volume. Straight random fibres cannot be packed at 13 vol%, so
+fibres are grown segment by segment with joints up to ``fibres.max_joint_angle`` (the
+paper's "critical angle" placement, :mod:`fibrelammps.scenes.packing`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..config import ConfigError
+from ..units import to_model
+from .base import Scene, Topology
+from .packing import PackingError, pack_fibres
+
+PAPER_CELL = "1000 fibres of 2.5 mm at 30 wt% (configs/paper_cell.toml)"
+
+
+def volume_fraction(weight_fraction: float, rho_fibre: float, rho_matrix: float) -> float:
+    """Fibre volume fraction of a suspension with the given fibre weight fraction."""
+    vf = weight_fraction / rho_fibre
+    vm = (1.0 - weight_fraction) / rho_matrix
+    return vf / (vf + vm)
+
+
+def cell_box(n_fibres: int, n_beads: int, l: float, D: float, phi: float, aspect, fibre_length: float) -> np.ndarray:
+    """Box edges (mm) holding ``n_fibres`` at volume fraction ``phi``.
+
+    ``aspect`` = (ax, ay, az) edge ratios, or "auto": Lx = 1.2 fibre lengths along the flow
+    (an aligned fibre stays clear of its own image), Ly = Lz; for a small cell, where that
+    would make Ly < Lx/3, the ratios 3:1:1 (a thin cell is mostly periodic images).
+    """
+    volume = n_fibres * n_beads * l * math.pi * D**2 / 4.0 / phi
+    if aspect == "auto":
+        lx = 1.2 * fibre_length
+        ly = math.sqrt(volume / lx)
+        if ly > lx:  # few short fibres: a cube
+            return np.full(3, volume ** (1 / 3))
+        if ly >= lx / 3:
+            return np.array([lx, ly, ly])
+        aspect = (3.0, 1.0, 1.0)
+    a = np.asarray(aspect, dtype=float)
+    scale = (volume / np.prod(a)) ** (1.0 / 3.0)
+    return a * scale
+
+
+class Couette(Scene):
+    name = "couette"
+    description = ("the paper's shear cell, scaled: dense fibres (30 wt%) with contacts; "
+                   f"the full cell is {PAPER_CELL}")
+    template = "couette.lammps.j2"
+    defaults = {
+        "fibres.count": 60,
+        "fibres.length": "1 mm",
+        "run.duration": "0.5 s",
+        "run.output_interval": "0.05 s",
+        "hydro.rotational_friction_fix": "plugin",
+    }
+
+    def validate(self, cfg):
+        v = cfg.values
+        if v["fibres.orientation"] not in ("isotropic", "aligned", "planar"):
+            raise ConfigError("fibres.orientation: expected 'isotropic', 'aligned' or 'planar'")
+
+    def contact_parameters(self, cfg, model) -> dict:
+        v = cfg.values
+        D = model.diameter
+        A, B = to_model(v["contact.A"]), v["contact.B"]
+        # F/A = exp(-B(2d/D - 2)) falls to contact.cutoff at d_cut
+        d_cut = D * (1.0 + math.log(1.0 / v["contact.cutoff"]) / (2.0 * B))
+        l_max = 1.1 * model.segment_length  # bonds stretch well under 10 %
+        return {"A": A, "B": B, "D": D, "mu": v["contact.friction"], "d_cut": d_cut, "l_max": l_max}
+
+    def timestep_limits(self, cfg, model) -> dict:
+        c = self.contact_parameters(cfg, model)
+        # stiffness of the contact law at d = 0.9 D; relative mobility of two bead ends 2/zeta
+        k_c = c["A"] * 2.0 * c["B"] / c["D"] * math.exp(0.2 * c["B"])
+        return {"contacts": model.drag.zeta / k_c} if k_c > 0 else {}
+
+    def context(self, cfg, model) -> dict:
+        c = self.contact_parameters(cfg, model)
+        skin = model.segment_length
+        return {
+            "contact": {k: f"{val:.10g}" for k, val in c.items()},
+            "skin": f"{skin:.10g}",
+            # the partner bead of every ghost segment owner must be present
+            "comm_cutoff": f"{4.0 * c['l_max'] + c['d_cut'] + skin + 1e-6:.10g}",
+        }
+
+    def plugins(self, cfg) -> list:
+        return ["pair_fibre_contact"]
+
+    def build(self, cfg, model, rng):
+        v = cfg.values
+        l, D = model.segment_length, model.diameter
+        n = model.n_segments
+        phi = volume_fraction(v["fibres.weight_fraction"], model.fibre_density, model.matrix_density)
+        box = cell_box(v["fibres.count"], n, l, D, phi, v["cell.aspect"], n * l)
+        if v["cell.size"] != "auto":
+            raise ConfigError("cell.size: the couette cell is sized by fibres.weight_fraction; set cell.aspect instead")
+        thin = 2.0 * (l + D + to_model(v["fibres.min_gap"]))
+        if box.min() <= thin:
+            raise ConfigError(f"fibres.count: {v['fibres.count']} fibres make a cell {box.round(3).tolist()} mm, "
+                              f"thinner than {thin:.3g} mm; use more fibres or another cell.aspect")
+        try:
+            pk = pack_fibres(v["fibres.count"], n, l, D, box, max_joint_angle=to_model(v["fibres.max_joint_angle"]),
+                             orientation=v["fibres.orientation"], min_gap=to_model(v["fibres.min_gap"]), rng=rng)
+        except PackingError as exc:
+            raise ConfigError(f"fibres.max_joint_angle: {exc}") from None
+        a = pk.orientation_tensor
+        hist, edges = np.histogram(pk.joint_angles, bins=10, range=(0.0, max(pk.max_joint_angle, 1e-9)))
+        info = {
+            "volume_fraction": pk.volume_fraction,
+            "weight_fraction": v["fibres.weight_fraction"],
+            "box_mm": box.tolist(),
+            "orientation_tensor": a.tolist(),
+            "min_surface_gap_mm": pk.min_gap,
+            "max_joint_angle_rad": pk.max_joint_angle,
+            "n_bent_joints": int(pk.n_bent_joints),
+            "n_joints": int(len(pk.joint_angles)),
+            "joint_angle_histogram": {"edges_rad": edges.tolist(), "counts": hist.tolist()},
+            "packing_seconds": pk.seconds,
+            "packing_attempts": int(pk.attempts),
+        }
+        return Topology.from_chains(list(pk.positions), box, model.segment_mass, info=info)

@@ -1,0 +1,50 @@
+"""The couette generator: requested fraction, no overlaps, no joint past the placement angle."""
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import make_cfg
+from fibrelammps.engine import scene_model
+from fibrelammps.scenes import SCENES
+from fibrelammps.scenes.couette import cell_box, volume_fraction
+from fibrelammps.scenes.packing import min_surface_gap
+
+
+def test_weight_to_volume_fraction_of_glass_in_pp():
+    assert volume_fraction(0.30, 2.55, 0.90) == pytest.approx(0.1314, abs=5e-4)  # ~13 vol%
+    assert volume_fraction(0.0, 2.55, 0.90) == 0.0
+
+
+def test_paper_cell_volume():
+    box = cell_box(1000, 25, 0.1, 0.019, volume_fraction(0.3, 2.55, 0.9), "auto", 2.5)
+    assert np.prod(box) == pytest.approx(5.39, rel=0.01)
+    assert box[0] == pytest.approx(3.0) and box[1] == pytest.approx(box[2])
+
+
+@pytest.mark.parametrize("orientation,angle,wf", [("isotropic", "0.5 rad", 0.30), ("aligned", "0.3 rad", 0.30),
+                                                  ("planar", "0.4 rad", 0.15)])
+def test_generated_cell(orientation, angle, wf):
+    cfg = make_cfg("couette", fibres__count=30, fibres__length="0.8 mm", fibres__orientation=orientation,
+                   fibres__max_joint_angle=angle, fibres__weight_fraction=wf, run__seed=3)
+    model = scene_model(cfg)
+    topo = SCENES["couette"].build(cfg, model, np.random.default_rng(3))
+    info = topo.info
+    phi = volume_fraction(wf, 2.55e-3, 0.9e-3)
+    assert info["volume_fraction"] == pytest.approx(phi, rel=1e-6)
+    assert topo.n_atoms == 30 * 8 and len(topo.bonds) == 30 * 7
+    pos = topo.positions.reshape(30, 8, 3)
+    gap = min_surface_gap(pos, topo.box, 0.1, 0.019)
+    assert gap >= 0.2e-3 - 1e-9
+    b = np.diff(pos, axis=1)
+    assert np.allclose(np.linalg.norm(b, axis=-1), 0.1, atol=1e-9)
+    t = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    ang = np.arccos(np.clip(np.einsum("fki,fki->fk", t[:, 1:], t[:, :-1]), -1, 1))
+    assert ang.max() <= float(angle.split()[0]) + 1e-9
+    a = np.array(info["orientation_tensor"])
+    assert np.trace(a) == pytest.approx(1.0)
+    if orientation == "aligned":
+        assert a[0, 0] > 0.6
+    if orientation == "planar":
+        assert a[1, 1] < 0.1
