@@ -80,6 +80,13 @@ SCHEMA: dict[str, Field] = {
     "hydro.rotational_friction_fix": Field("choice", "python", "implementation: 'python' (fix external callback, serial) or 'plugin' (C++ fix fibre/rotfric, MPI, fast)", choices=("python", "plugin"), physics=False),
     # bending
     "bending.style": Field("choice", "exact", "joint moment: 'exact' M = alpha*EI/l (plugin) or 'cosine' (LAMMPS, K sin alpha)", choices=("exact", "cosine")),
+    # breakage
+    "breakage.model": Field("choice", "none", "'none', 'critical' (R < critical_radius) or 'probabilistic' (eq. 16-17)", choices=("none", "critical", "probabilistic")),
+    "breakage.critical_radius": Field("quantity", "200 um", "critical radius of curvature R_c of the 'critical' model", dim="mm", positive=True),
+    "breakage.min_radius": Field("quantity", "119 um", "'probabilistic': radius below which every joint breaks (loop test minimum)", dim="mm", positive=True),
+    "breakage.max_radius": Field("quantity", "371 um", "'probabilistic': radius above which no joint breaks (loop test maximum)", dim="mm", positive=True),
+    "breakage.m": Field("float", 15.0, "'probabilistic': shape m of eq. 17", lo=-1e3, hi=1e3),
+    "breakage.check_tolerance": Field("float", 0.02, "largest change of a joint angle between checks, as a fraction of the smallest threshold angle (sets the check interval)", lo=0.0, hi=1.0, physics=False),
     # cell
     "cell.size": Field("vector", "auto", "periodic cell edge lengths Lx, Ly, Lz, or 'auto'"),
     "cell.aspect": Field("ratios", "auto", "couette: edge ratios [ax, ay, az] of the cell (volume from the fraction), or 'auto' (Lx = 1.2 fibre lengths, Ly = Lz)"),

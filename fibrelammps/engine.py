@@ -58,6 +58,11 @@ class RunState:
     records: list = field(default_factory=list)
     max_bond_strain: float = 0.0
     messages: list = field(default_factory=list)
+    strengths: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per bond (row of bonds), mm
+    angles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), int))
+    breaks: list = field(default_factory=list)  # rows of breaks.csv
+    last_joint_alpha: np.ndarray | None = None  # joint angles at the previous check, rad
+    max_joint_change: float = 0.0  # largest change of a joint angle between two checks, rad
 
 
 def fibre_lengths(n_atoms: int, bonds: np.ndarray, segment_length: float) -> np.ndarray:
@@ -115,6 +120,8 @@ class Simulation:
         self.topology = topology if topology is not None else self.scene.build(cfg, self.model, self.state.rng)
         self.extra_commands = list(extra_commands or [])
         self.state.bonds = self.topology.bonds.copy()
+        self.state.angles = self.topology.angles.copy()
+        self.state.strengths = self.model.breakage.strengths(len(self.state.bonds), self.state.rng)
         self.state.messages += self.model.timestep.warnings
         self.lmp = None
         self._rotfric: RotationalFrictionForce | None = None
@@ -259,6 +266,10 @@ class Simulation:
         t0 = time.perf_counter()
         lengths_fh = open(folder / "lengths.csv", "w")
         lengths_fh.write("time_s,n_fibres,Ln_mm,Lw_mm\n")
+        breaks_fh = None
+        if m.breakage.active:
+            breaks_fh = open(folder / "breaks.csv", "w")
+            breaks_fh.write("time_s,fibre,atom_a,atom_b,radius_um\n")
         bar = tqdm(total=m.duration, disable=not self.progress, desc=f"{self.scene.name}",
                    bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g} s simulated [{elapsed}<{remaining}]")
         cwd = os.getcwd()
@@ -271,7 +282,7 @@ class Simulation:
                 if self.state.step >= ph["stop"]:
                     continue
                 self._start_phase(k, ph)
-                self._run_phase(ph, every, lengths_fh, bar)
+                self._run_phase(ph, every, lengths_fh, bar, breaks_fh)
             status = "complete"
         except SimulationUnstable:
             status = "unstable"
@@ -280,6 +291,8 @@ class Simulation:
             os.chdir(cwd)
             bar.close()
             lengths_fh.close()
+            if breaks_fh is not None:
+                breaks_fh.close()
             wall = time.perf_counter() - t0
             self._finish(folder, status, wall)
             if self.lmp is not None:
@@ -298,11 +311,13 @@ class Simulation:
             self.lmp.command(f"fix flow all deform 1 xy erate {ph['rate']:.12g} remap x flip yes")
         self._phase_fresh = True
 
-    def _run_phase(self, ph: dict, every: int, lengths_fh, bar) -> None:
+    def _run_phase(self, ph: dict, every: int, lengths_fh, bar, breaks_fh=None) -> None:
         m = self.model
         while self.state.step < ph["stop"]:
-            # chunks end at outputs and at the phase end
+            # chunks end at outputs, breakage checks and the phase end
             n = min(every - self.state.step % every, ph["stop"] - self.state.step)
+            if m.breakage.active:
+                n = min(n, m.breakage_every - self.state.step % m.breakage_every)
             pre = "yes" if self._phase_fresh else "no"
             self._phase_fresh = False
             try:
@@ -316,10 +331,87 @@ class Simulation:
                 ) from None
             self.state.step += n
             t = self.state.step * m.dt
+            if m.breakage.active and self.state.step % m.breakage_every == 0:
+                if self._break_joints(t, breaks_fh):
+                    self._phase_fresh = True  # LAMMPS drops the deleted bonds at its next set-up
             self.state.max_bond_strain = max(self.state.max_bond_strain, self._check(t))
             if self.state.step % every == 0:
                 self._write_record(lengths_fh, self._record(t))
             bar.update(min(t, m.duration) - bar.n)
+
+    # --------------------------------------------------------------- breakage
+    def _positions_by_tag(self) -> np.ndarray:
+        """All bead positions ordered by tag, on every rank (collective)."""
+        n = self.topology.n_atoms
+        raw = self.lmp.gather_atoms("x", 1, 3)
+        return np.ctypeslib.as_array(raw, shape=(n * 3,)).reshape(n, 3).copy()
+
+    def _break_joints(self, t: float, breaks_fh) -> int:
+        """Cut every joint whose radius of curvature is below its strength; return the count."""
+        from .physics.breakage import joint_angles
+
+        st = self.state
+        if len(st.bonds) == 0:
+            return 0
+        x = self._positions_by_tag()
+        alpha = joint_angles(x, st.bonds, self._box())
+        if st.last_joint_alpha is not None and len(st.last_joint_alpha) == len(alpha):
+            st.max_joint_change = max(st.max_joint_change, float(np.max(np.abs(alpha - st.last_joint_alpha))))
+        cut = self.model.breakage.select(alpha, st.strengths)
+        if len(cut) == 0:
+            st.last_joint_alpha = alpha
+            return 0
+        l = self.model.segment_length
+        for k in cut:
+            a, b = (int(v) for v in st.bonds[k])
+            row = {"time_s": t, "fibre": int(self.topology.molecule[a]), "atom_a": a + 1, "atom_b": b + 1,
+                   "radius_um": 1e3 * l / alpha[k]}
+            st.breaks.append(row)
+            breaks_fh.write(f"{t:.10g},{row['fibre']},{a + 1},{b + 1},{row['radius_um']:.6g}\n")
+        breaks_fh.flush()
+        self._delete_bonds(st.bonds[cut])
+        keep = np.ones(len(st.bonds), bool)
+        keep[cut] = False
+        st.bonds = st.bonds[keep]
+        st.strengths = st.strengths[keep]
+        st.last_joint_alpha = alpha[keep]
+        return len(cut)
+
+    def _delete_bonds(self, pairs: np.ndarray) -> None:
+        """Delete bonds (0-based bead pairs) and the angles across them, in LAMMPS and here."""
+        st = self.state
+        cmds = []
+        drop = np.zeros(len(st.angles), bool)
+        for a, b in pairs:
+            cmds += [f"group fl_brk id {a + 1} {b + 1}", "delete_bonds fl_brk bond 1 remove", "group fl_brk delete"]
+            hit = (np.sum((st.angles == a) | (st.angles == b), axis=1) == 2) & ~drop
+            for i, j, k in st.angles[hit]:
+                cmds += [f"group fl_brk id {i + 1} {j + 1} {k + 1}", "delete_bonds fl_brk angle 1 remove",
+                         "group fl_brk delete"]
+            drop |= hit
+        st.angles = st.angles[~drop]
+        # special lists follow the new topology (pair exclusions of the bonded neighbours)
+        cmds += ["delete_bonds all bond 0 remove special"]
+        self.lmp.commands_list(cmds)
+        self._refresh_properties()
+
+    def _refresh_properties(self) -> None:
+        """Per-bead seg flags, rotational friction and fragment ids after a topology change."""
+        topo = self.topology
+        from .scenes.base import Topology
+
+        now = Topology(topo.positions, topo.molecule, self.state.bonds, self.state.angles, topo.box, topo.bead_mass)
+        seg = now.segment_flags()
+        c_r = self.model.rotational.c_r if self.model.rotational else 0.0
+        rotc = now.bond_rotational_friction(c_r)
+        frag = now.fragment_ids()
+        nlocal = self.lmp.extract_setting("nlocal")
+        tags = np.asarray(self.lmp.numpy.extract_atom("id")[:nlocal]) - 1
+        for name, values in (("i_seg", seg), ("d_rotc", rotc), ("i_frag", frag)):
+            arr = self.lmp.numpy.extract_atom(name)
+            arr[:nlocal] = values[tags]
+        if self._rotfric is not None:
+            self._rotfric.set_bonds(self.state.bonds, rotc[self.state.bonds[:, 0]])
 
     def _write_record(self, fh, row):
         fh.write(f"{row['time_s']:.10g},{row['n_fibres']},{row['Ln_mm']:.10g},{row['Lw_mm']:.10g}\n")
@@ -339,6 +431,11 @@ class Simulation:
             "n_fibres_initial": int(self.topology.molecule.max()),
             "segment_steps_per_s": self.topology.n_atoms * steps / wall if wall > 0 else None,
             "max_bond_strain": self.state.max_bond_strain,
+            "n_breaks": len(self.state.breaks),
+            "n_fibres_final": int(length_averages(fibre_lengths(self.topology.n_atoms, self.state.bonds,
+                                                                m.segment_length))[0]),
+            "breakage_check_every_steps": m.breakage_every if m.breakage.active else None,
+            "breakage_max_joint_angle_change_per_check_rad": self.state.max_joint_change,
             "timestep_limits_s": m.timestep.limits,
             "timestep_limiting": m.timestep.limiting,
             "scene_info": self.topology.info,

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 from .config import Config, ConfigError
 from .physics.bending import Bending
+from .physics.breakage import Breakage
 from .physics.bonds import BondSprings, peak_tension
 from .physics.hydro import RotationalFriction, StokesDrag
 from .physics.timestep import TimestepPlan, plan_timestep
@@ -41,6 +42,7 @@ class Model:
     rotational: RotationalFriction | None
     bonds: BondSprings
     timestep: TimestepPlan
+    breakage: Breakage
     duration: float  # s
     output_interval: float  # s
     seed: int
@@ -87,6 +89,11 @@ class Model:
             rates.append(self.shear_rate)
         return [{"rate": r, "start": a, "stop": b, "steps": b - a} for r, a, b in zip(rates, bounds[:-1], bounds[1:])]
 
+    @property
+    def breakage_every(self) -> int:
+        """Steps between breakage checks (see :meth:`Breakage.check_interval`)."""
+        return self.breakage.check_interval(self.dt, self.shear_rate, self.extras.get("check_tolerance", 0.02))
+
     def describe(self) -> dict:
         """Derived numbers, for provenance and the CLI."""
         return {
@@ -103,6 +110,8 @@ class Model:
             "n_steps": self.n_steps,
             "output_every_steps": self.output_every,
             "shear_rate_phases": self.phases(),
+            "breakage_model": self.breakage.model,
+            "breakage_check_every_steps": self.breakage_every if self.breakage.active else None,
         }
 
 
@@ -158,8 +167,26 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
         rotational=rot,
         bonds=bonds,
         timestep=plan,
+        breakage=_breakage(v, l),
         duration=to_model(v["run.duration"]),
         output_interval=to_model(v["run.output_interval"]),
         seed=int(v["run.seed"]),
-        extras={"ramp_time": to_model(v["flow.ramp_time"]), "ramp_steps": int(v["flow.ramp_steps"])},
+        extras={"ramp_time": to_model(v["flow.ramp_time"]), "ramp_steps": int(v["flow.ramp_steps"]),
+                "check_tolerance": v["breakage.check_tolerance"]},
     )
+
+
+def _breakage(v: dict, l: float) -> Breakage:
+    b = Breakage(
+        model=v["breakage.model"],
+        segment_length=l,
+        critical_radius=to_model(v["breakage.critical_radius"]),
+        min_radius=to_model(v["breakage.min_radius"]),
+        max_radius=to_model(v["breakage.max_radius"]),
+        m=v["breakage.m"],
+    )
+    if b.model == "probabilistic" and not b.min_radius < b.max_radius:
+        raise ConfigError(
+            f"breakage.max_radius: must exceed breakage.min_radius ({b.max_radius:g} mm <= {b.min_radius:g} mm)"
+        )
+    return b

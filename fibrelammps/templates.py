@@ -37,8 +37,8 @@ def data_file(topo: Topology, title: str, c_r: float = 0.0) -> str:
     """LAMMPS data file (atom_style molecular) with bonds, angles and a triclinic box.
 
     Its ``FibreProps`` section (read with ``read_data ... fix fprops NULL FibreProps``) holds
-    per bead the rotational friction of its forward bond ``rotc`` (uN*mm*s) and the segment
-    flags ``seg`` (bit 0: bonded to tag+1, bit 1: bonded to tag-1).
+    per bead the rotational friction of its forward bond ``rotc`` (uN*mm*s), the segment
+    flags ``seg`` (bit 0: bonded to tag+1, bit 1: bonded to tag-1) and its fragment id.
     """
     x, img = topo.wrapped()
     lx, ly, lz = topo.box
@@ -77,6 +77,7 @@ def data_file(topo: Topology, title: str, c_r: float = 0.0) -> str:
         out += [f"{k + 1} 1 {a + 1} {b + 1} {c + 1}" for k, (a, b, c) in enumerate(topo.angles)]
     rotc = topo.bond_rotational_friction(c_r)
     seg = topo.segment_flags()
+    frag = topo.fragment_ids()
     out += ["", "FibreProps", ""]
-    out += [f"{i + 1} {rotc[i]:.12g} {seg[i]}" for i in range(topo.n_atoms)]
+    out += [f"{i + 1} {rotc[i]:.12g} {seg[i]} {frag[i]}" for i in range(topo.n_atoms)]
     return "\n".join(out) + "\n"

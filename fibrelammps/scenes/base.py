@@ -78,6 +78,20 @@ class Topology:
         _, labels = connected_components(g, directed=False)
         return np.bincount(labels)[labels]
 
+    def fragment_ids(self) -> np.ndarray:
+        """1-based fragment id of every bead, numbered in the order of their first bead."""
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        n, b = self.n_atoms, self.bonds
+        g = coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n))
+        _, labels = connected_components(g, directed=False)
+        first = np.full(labels.max() + 1, n)
+        np.minimum.at(first, labels, np.arange(n))
+        rank = np.empty_like(first)
+        rank[np.argsort(first)] = np.arange(len(first))
+        return rank[labels] + 1
+
     def segment_flags(self) -> np.ndarray:
         """Per bead: bit 0 = bonded to the next bead (tag+1), bit 1 = bonded to the previous."""
         seg = np.zeros(self.n_atoms, dtype=np.int64)

@@ -115,7 +115,7 @@ class Packing:
         Fibre volume fraction, ``n_fibres * n_beads * l * pi * D**2 / 4`` over the box
         volume (dimensionless).
     attempts : int
-        Number of candidate placements (directions or start positions) tested.
+        Number of candidate directions tested, at start points and at growing ends.
     seconds : float
         Wall-clock time spent in :func:`pack_fibres`, s.
     """
@@ -880,7 +880,9 @@ class _Placer:
             active = np.flatnonzero(k < done_k)
         # Move each fibre by a lattice vector so that its first bead lies in the box.
         pos = self.positions
-        pos -= (self.box * np.floor(pos[:, :1, :] / self.box))
+        cells = np.floor(pos[:, :1, :] / self.box)
+        cells += (pos[:, :1, :] - cells * self.box) >= self.box  # rounding at the top
+        pos -= cells * self.box
         return pos, self.directions
 
 
@@ -930,7 +932,8 @@ def pack_fibres(n_fibres, n_beads, segment_length, diameter, box, *, max_joint_a
         makes it longer than ``2 * diameter``), so that the nearest image of a piece is
         unique.  A fibre may be longer than the box.
     max_joint_angle : float, optional
-        Largest bend angle allowed at an interior bead, rad, in ``(0, pi/2]``.
+        Largest bend angle allowed at an interior bead (between consecutive bonds),
+        rad, in ``(0, pi/2]``.
     orientation : {"isotropic", "aligned", "planar"}, optional
         Distribution of each fibre's target direction: uniform on the sphere; near
         +/-x (``a_xx`` about 0.85); or uniform in the x-z plane (normal to the shear
@@ -965,9 +968,13 @@ def pack_fibres(n_fibres, n_beads, segment_length, diameter, box, *, max_joint_a
     try:
         alpha = float(max_joint_angle)
     except (TypeError, ValueError):
-        raise ValueError(f"max_joint_angle: expected an angle in rad, got {max_joint_angle!r}") from None
+        raise ValueError(
+            f"max_joint_angle: expected an angle in rad, got {max_joint_angle!r}"
+        ) from None
     if not (0.0 < alpha <= 0.5 * math.pi):
-        raise ValueError(f"max_joint_angle: must lie in (0, pi/2] rad, got {max_joint_angle!r}")
+        raise ValueError(
+            f"max_joint_angle: must lie in (0, pi/2] rad, got {max_joint_angle!r}"
+        )
     if orientation not in _ORIENTATIONS:
         raise ValueError(f"orientation: must be one of {_ORIENTATIONS}, got {orientation!r}")
     try:
@@ -978,7 +985,9 @@ def pack_fibres(n_fibres, n_beads, segment_length, diameter, box, *, max_joint_a
         raise ValueError(f"min_gap: must be finite and >= 0 mm, got {min_gap!r}")
     budget = _check_positive(max_seconds, "max_seconds")
     if np.any(box < 2.0 * diam):
-        raise ValueError(f"box: every side must be at least 2*diameter = {2 * diam:g} mm, got {box.tolist()}")
+        raise ValueError(
+            f"box: every side must be at least 2*diameter = {2 * diam:g} mm, got {box.tolist()}"
+        )
     min_side = 2.0 * (length + diam + gap)
     if np.any(box <= min_side):
         raise ValueError(
@@ -996,7 +1005,9 @@ def pack_fibres(n_fibres, n_beads, segment_length, diameter, box, *, max_joint_a
         try:
             gen = np.random.default_rng(rng)
         except (TypeError, ValueError):
-            raise ValueError(f"rng: expected a numpy Generator, an int seed or None, got {rng!r}") from None
+            raise ValueError(
+                f"rng: expected a numpy Generator, an int seed or None, got {rng!r}"
+            ) from None
 
     volume = n_f * n_b * length * math.pi * diam * diam / 4.0
     fraction = volume / float(np.prod(box))
@@ -1010,6 +1021,11 @@ def pack_fibres(n_fibres, n_beads, segment_length, diameter, box, *, max_joint_a
     placer = _Placer(n_f, n_b, length, diam, box, alpha, orientation, gap, gen, budget, t_start)
     positions, directions = placer.run()
     gap_found = min_surface_gap(positions, box, length, diam, directions=directions)
+    if gap_found < gap - 1e-9:  # the independent check disagrees with the placer
+        raise RuntimeError(
+            f"pack_fibres: internal error, the packing has a surface gap of {gap_found:.3g} mm "
+            f"below min_gap = {gap:g} mm"
+        )
     a_ij, angles = _statistics(positions, directions)
     return Packing(
         positions=positions,

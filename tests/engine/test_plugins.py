@@ -23,7 +23,7 @@ def _angle_forces(tmp_path, x, K, style="fibre/bend", extra=""):
 units lj
 atom_style molecular
 plugin load {build_plugin('angle_fibre_bend')}
-fix fprops all property/atom d_rotc i_seg ghost yes
+fix fprops all property/atom d_rotc i_seg i_frag ghost yes
 read_data {tmp_path / 't.data'} fix fprops NULL FibreProps
 pair_style none
 bond_style zero
@@ -101,7 +101,7 @@ units lj
 atom_style molecular
 plugin load {build_plugin('angle_fibre_bend')}
 plugin load {build_plugin('fix_fibre_rotfric')}
-fix fprops all property/atom d_rotc i_seg ghost yes
+fix fprops all property/atom d_rotc i_seg i_frag ghost yes
 read_data {tmp_path / 't.data'} fix fprops NULL FibreProps
 pair_style none
 bond_style harmonic
