@@ -357,7 +357,7 @@ class Simulation:
         alpha = joint_angles(x, st.bonds, self._box())
         if st.last_joint_alpha is not None and len(st.last_joint_alpha) == len(alpha):
             st.max_joint_change = max(st.max_joint_change, float(np.max(np.abs(alpha - st.last_joint_alpha))))
-        cut = self.model.breakage.select(alpha, st.strengths)
+        cut = self.model.breakage.select(alpha, st.strengths, st.bonds)
         if len(cut) == 0:
             st.last_joint_alpha = alpha
             return 0
@@ -369,12 +369,13 @@ class Simulation:
             st.breaks.append(row)
             breaks_fh.write(f"{t:.10g},{row['fibre']},{a + 1},{b + 1},{row['radius_um']:.6g}\n")
         breaks_fh.flush()
-        self._delete_bonds(st.bonds[cut])
+        pairs = st.bonds[cut]
         keep = np.ones(len(st.bonds), bool)
         keep[cut] = False
         st.bonds = st.bonds[keep]
         st.strengths = st.strengths[keep]
         st.last_joint_alpha = alpha[keep]
+        self._delete_bonds(pairs)
         return len(cut)
 
     def _delete_bonds(self, pairs: np.ndarray) -> None:
@@ -390,8 +391,9 @@ class Simulation:
                          "group fl_brk delete"]
             drop |= hit
         st.angles = st.angles[~drop]
-        # special lists follow the new topology (pair exclusions of the bonded neighbours)
-        cmds += ["delete_bonds all bond 0 remove special"]
+        # special lists follow the new topology (pair exclusions of the bonded neighbours):
+        # the last deletion rebuilds them
+        cmds[-2] += " special"
         self.lmp.commands_list(cmds)
         self._refresh_properties()
 

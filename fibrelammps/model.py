@@ -91,8 +91,10 @@ class Model:
 
     @property
     def breakage_every(self) -> int:
-        """Steps between breakage checks (see :meth:`Breakage.check_interval`)."""
-        return self.breakage.check_interval(self.dt, self.shear_rate, self.extras.get("check_tolerance", 0.02))
+        """Steps between breakage checks: the flow bound of :meth:`Breakage.check_interval`,
+        and at least four checks per output interval (loads other than the flow)."""
+        k = self.breakage.check_interval(self.dt, self.shear_rate, self.extras.get("check_tolerance", 0.02))
+        return max(1, min(k, self.output_every // 4))
 
     def describe(self) -> dict:
         """Derived numbers, for provenance and the CLI."""

@@ -106,10 +106,28 @@ class Breakage:
             return sample_strengths(n_joints, self.min_radius, self.max_radius, self.m, rng)
         return np.zeros(n_joints)
 
-    def select(self, alpha_joint: np.ndarray, strength: np.ndarray) -> np.ndarray:
-        """Indices of the joints to cut: R = l/alpha below the joint's strength."""
+    def select(self, alpha_joint: np.ndarray, strength: np.ndarray, bonds: np.ndarray | None = None) -> np.ndarray:
+        """Indices of the joints to cut: R = l/alpha below the joint's strength.
+
+        With ``bonds`` given, of two critical joints that share a bead only the more
+        critical one (largest alpha*R_c/l; ties to the lower index) is cut in this check:
+        the break relieves the moment across its neighbour, which the next check sees.
+        """
         # R < R_c  <=>  alpha > l/R_c (no division by a zero angle)
-        return np.nonzero(alpha_joint * strength > self.segment_length)[0]
+        excess = alpha_joint * strength / self.segment_length
+        cand = np.nonzero(excess > 1.0)[0]
+        if bonds is None or len(cand) < 2:
+            return cand
+        order = cand[np.argsort(-excess[cand], kind="stable")]
+        used: set = set()
+        keep = []
+        for k in order:
+            a, b = int(bonds[k, 0]), int(bonds[k, 1])
+            if a in used or b in used:
+                continue
+            used.update((a, b))
+            keep.append(k)
+        return np.array(sorted(keep), dtype=int)
 
     def check_interval(self, dt: float, shear_rate: float, tolerance: float = 0.02) -> int:
         """Steps between checks so that a joint angle cannot move past a threshold by more
