@@ -74,13 +74,16 @@ def cmd_run(args) -> int:
         return 0
     sim = Simulation(cfg, run_dir=out, progress=not args.quiet)
     m = sim.model
-    print(
+    if sim.rundir.rank == 0:
+        print(
         f"scene {cfg.values['scene']}: {sim.topology.n_atoms} segments in "
         f"{int(sim.topology.molecule.max())} fibres; dt = {m.dt:.3g} s "
         f"({m.timestep.limiting}-limited), {m.n_steps} steps -> {out}",
         flush=True,
-    )
+        )
     path = sim.run()
+    if sim.rundir.rank != 0:
+        return 0
     summary = json.loads((path / "summary.json").read_text())
     print(
         f"done: {summary['steps']} steps in {summary['wall_time_s']:.1f} s wall "

@@ -128,6 +128,10 @@ class Simulation:
         self._tag_index = None
         self.started = None
         self._rate_now = self.model.phases()[0]["rate"]
+        if self.rundir.size > 1 and self.rotfric_kind == "python":
+            raise ConfigError(
+                "hydro.rotational_friction_fix: the 'python' fix runs serial only; use 'plugin' under MPI"
+            )
 
     # ------------------------------------------------------------------ input
     @property
@@ -176,6 +180,8 @@ class Simulation:
     def write_inputs(self, folder: Path) -> str:
         m = self.model
         text = self.render_input()
+        if self.rundir.rank != 0:  # rank 0 writes the run directory
+            return text
         write_atomic(folder / "in.lammps", text)
         write_atomic(folder / "topology.data", tpl.data_file(self.topology, f"fibrelammps {self.scene.name}",
                                                                 c_r=m.rotational.c_r if m.rotational else 0.0))
@@ -213,30 +219,31 @@ class Simulation:
     # --------------------------------------------------------------- running
     def _start_lammps(self, folder: Path, setup: str):
         self.lmp = new_lammps(log=folder / "log.lammps", args=["-var", "driver", "1"] + self.lammps_args)
-        if self.lmp.extract_setting("world_size") > 1 and self.rotfric_kind == "python":
-            raise ConfigError(
-                "hydro.rotational_friction_fix: the 'python' fix runs serial only; use 'plugin' under MPI"
-            )
         self.lmp.commands_string(setup)
         if self.rotfric_kind == "python":
             self._rotfric = RotationalFrictionForce(self.model.drag.zeta, self.state.bonds, self._bond_friction())
             self.lmp.set_fix_external_callback("rotfric", self._rotfric_callback, None)
 
-    def _check(self, t: float) -> float:
-        """Stability check at an output: finite positions, bond strain bounded."""
-        from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR
+    def _check(self, t: float, x: np.ndarray | None = None) -> float:
+        """Stability check: finite positions, bond strain bounded; returns the largest strain.
 
-        x = self.lmp.numpy.extract_atom("x")
-        nlocal = self.lmp.extract_setting("nlocal")
-        if not np.all(np.isfinite(x[:nlocal])):
+        Measured on the gathered positions with the minimum image (LAMMPS' own bond/local
+        compute between runs sees ghost images one deform remap behind).
+        """
+        from .physics.hydro import minimum_image
+
+        if x is None:
+            x = self._positions_by_tag()
+        if not np.all(np.isfinite(x)):
             raise SimulationUnstable(
                 f"positions became non-finite at t = {t:.6g} s; reduce run.timestep "
                 f"(stability limit {self.model.timestep.stability_limit:.3g} s)"
             )
-        if len(self.state.bonds) == 0:
+        b = self.state.bonds
+        if len(b) == 0:
             return 0.0
-        longest = self.lmp.numpy.extract_compute("maxbond", LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR)
-        strain = abs(float(longest) / self.model.segment_length - 1.0)
+        r = np.linalg.norm(minimum_image(x[b[:, 1]] - x[b[:, 0]], self._box()), axis=1)
+        strain = float(np.max(np.abs(r / self.model.segment_length - 1.0)))
         if strain > 0.25 or not math.isfinite(strain):
             raise SimulationUnstable(
                 f"a bond stretched by {100 * strain:.0f} % at t = {t:.6g} s: the run went unstable; reduce "
@@ -264,13 +271,14 @@ class Simulation:
             warnings.warn(w, stacklevel=2)
         status = "failed"
         t0 = time.perf_counter()
-        lengths_fh = open(folder / "lengths.csv", "w")
+        root = self.rundir.rank == 0
+        lengths_fh = open(folder / "lengths.csv" if root else os.devnull, "w")
         lengths_fh.write("time_s,n_fibres,Ln_mm,Lw_mm\n")
         breaks_fh = None
         if m.breakage.active:
-            breaks_fh = open(folder / "breaks.csv", "w")
+            breaks_fh = open(folder / "breaks.csv" if root else os.devnull, "w")
             breaks_fh.write("time_s,fibre,atom_a,atom_b,radius_um\n")
-        bar = tqdm(total=m.duration, disable=not self.progress, desc=f"{self.scene.name}",
+        bar = tqdm(total=m.duration, disable=not (self.progress and root), desc=f"{self.scene.name}",
                    bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g} s simulated [{elapsed}<{remaining}]")
         cwd = os.getcwd()
         try:
@@ -331,10 +339,11 @@ class Simulation:
                 ) from None
             self.state.step += n
             t = self.state.step * m.dt
+            x = self._positions_by_tag()
+            self.state.max_bond_strain = max(self.state.max_bond_strain, self._check(t, x))
             if m.breakage.active and self.state.step % m.breakage_every == 0:
-                if self._break_joints(t, breaks_fh):
+                if self._break_joints(t, breaks_fh, x):
                     self._phase_fresh = True  # LAMMPS drops the deleted bonds at its next set-up
-            self.state.max_bond_strain = max(self.state.max_bond_strain, self._check(t))
             if self.state.step % every == 0:
                 self._write_record(lengths_fh, self._record(t))
             bar.update(min(t, m.duration) - bar.n)
@@ -346,14 +355,13 @@ class Simulation:
         raw = self.lmp.gather_atoms("x", 1, 3)
         return np.ctypeslib.as_array(raw, shape=(n * 3,)).reshape(n, 3).copy()
 
-    def _break_joints(self, t: float, breaks_fh) -> int:
+    def _break_joints(self, t: float, breaks_fh, x: np.ndarray) -> int:
         """Cut every joint whose radius of curvature is below its strength; return the count."""
         from .physics.breakage import joint_angles
 
         st = self.state
         if len(st.bonds) == 0:
             return 0
-        x = self._positions_by_tag()
         alpha = joint_angles(x, st.bonds, self._box())
         if st.last_joint_alpha is not None and len(st.last_joint_alpha) == len(alpha):
             st.max_joint_change = max(st.max_joint_change, float(np.max(np.abs(alpha - st.last_joint_alpha))))
@@ -421,6 +429,8 @@ class Simulation:
 
     def _finish(self, folder: Path, status: str, wall: float) -> None:
         m = self.model
+        if self.rundir.rank != 0:
+            return
         steps = self.state.step
         summary = {
             "status": status,
@@ -432,6 +442,7 @@ class Simulation:
             "n_beads": self.topology.n_atoms,
             "n_fibres_initial": int(self.topology.molecule.max()),
             "segment_steps_per_s": self.topology.n_atoms * steps / wall if wall > 0 else None,
+            "mpi_ranks": self.rundir.size,
             "max_bond_strain": self.state.max_bond_strain,
             "n_breaks": len(self.state.breaks),
             "n_fibres_final": int(length_averages(fibre_lengths(self.topology.n_atoms, self.state.bonds,

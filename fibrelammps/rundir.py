@@ -29,6 +29,16 @@ FILE_UNITS = {
 DEPENDENCIES = ("lammps", "mpich", "numpy", "scipy", "pandas", "MDAnalysis", "jinja2", "pint", "tqdm", "tomli_w")
 
 
+def mpi_rank_size() -> tuple[int, int]:
+    """This process's MPI rank and the world size, from the launcher's environment
+    (mpich/hydra PMI_*, Open MPI OMPI_COMM_WORLD_*); (0, 1) when not launched by mpirun."""
+    for r, n in (("PMI_RANK", "PMI_SIZE"), ("OMPI_COMM_WORLD_RANK", "OMPI_COMM_WORLD_SIZE"),
+                 ("PMIX_RANK", "PMIX_SIZE")):
+        if r in os.environ and n in os.environ:
+            return int(os.environ[r]), int(os.environ[n])
+    return 0, 1
+
+
 def now_iso() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
@@ -106,19 +116,24 @@ class RunDir:
 
     def __init__(self, final: Path):
         self.final = Path(final).absolute()
-        self.tmp = self.final.with_name(f".{self.final.name}.tmp{os.getpid()}")
+        self.rank, self.size = mpi_rank_size()
+        # every rank of one mpirun shares the launcher as parent: one temporary name for all
+        tag = os.getppid() if self.size > 1 else os.getpid()
+        self.tmp = self.final.with_name(f".{self.final.name}.tmp{tag}")
 
     @property
     def path(self) -> Path:
         return self.tmp
 
     def create(self) -> Path:
-        if self.tmp.exists():
+        if self.size == 1 and self.tmp.exists():
             shutil.rmtree(self.tmp)
-        self.tmp.mkdir(parents=True)
+        self.tmp.mkdir(parents=True, exist_ok=True)
         return self.tmp
 
     def commit(self) -> Path:
+        if self.rank != 0:
+            return self.final
         old = None
         if self.final.exists():
             old = self.final.with_name(f".{self.final.name}.old{os.getpid()}")
@@ -130,6 +145,8 @@ class RunDir:
 
     def fail(self, suffix: str = "failed") -> Path:
         dest = self.final.with_name(f"{self.final.name}.{suffix}")
+        if self.rank != 0:
+            return dest
         if dest.exists():
             shutil.rmtree(dest)
         os.replace(self.tmp, dest)

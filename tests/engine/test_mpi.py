@@ -1,0 +1,47 @@
+"""The engine under mpirun -np 2 gives the serial run (plugin rotational friction)."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fibrelammps.analysis.dump import read_dump
+
+MPIRUN = Path(sys.executable).with_name("mpirun")
+pytestmark = pytest.mark.skipif(not MPIRUN.exists() and not shutil.which("mpirun"), reason="no mpirun")
+
+
+def _run(tmp_path, name, ranks, extra=()):
+    cmd = [sys.executable, "-m", "fibrelammps.cli", "run", "shear-cell", "--quiet", "--out", str(tmp_path / name),
+           "--set", "run.duration=0.1 s", "--set", "hydro.rotational_friction_fix=plugin", *extra]
+    if ranks > 1:
+        cmd = [str(MPIRUN if MPIRUN.exists() else shutil.which("mpirun")), "-np", str(ranks), *cmd]
+    r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600,
+                       env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    return tmp_path / name
+
+
+def test_two_ranks_reproduce_the_serial_run(tmp_path):
+    a = _run(tmp_path, "serial", 1)
+    b = _run(tmp_path, "mpi", 2)
+    da, db = read_dump(a / "traj.lammpsdump"), read_dump(b / "traj.lammpsdump")
+    assert np.max(np.abs(da.positions() - db.positions())) < 1e-9
+    sa, sb = (json.loads((p / "summary.json").read_text()) for p in (a, b))
+    assert sb["mpi_ranks"] == 2 and sa["mpi_ranks"] == 1
+    assert sa["max_bond_strain"] == pytest.approx(sb["max_bond_strain"], rel=1e-6)
+    assert not any(p.name.startswith(".") for p in tmp_path.iterdir())  # no stray temporary folders
+
+
+def test_python_rotational_friction_refuses_mpi_with_a_clear_error(tmp_path):
+    cmd = [str(MPIRUN if MPIRUN.exists() else shutil.which("mpirun")), "-np", "2", sys.executable, "-m",
+           "fibrelammps.cli", "run", "shear-cell", "--quiet", "--out", str(tmp_path / "x"), "--set",
+           "run.duration=0.02 s", "--set", "hydro.rotational_friction_fix=python"]
+    r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 2 and "hydro.rotational_friction_fix" in r.stderr and "Traceback" not in r.stderr
+    assert list(tmp_path.iterdir()) == []  # nothing written
