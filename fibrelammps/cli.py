@@ -75,6 +75,9 @@ def cmd_run(args) -> int:
     sim = Simulation(cfg, run_dir=out, progress=not args.quiet)
     m = sim.model
     if sim.rundir.rank == 0:
+        note = getattr(sim.scene, "scale_note", lambda cfg: "")(cfg)
+        if note:
+            print(note, flush=True)
         print(
         f"scene {cfg.values['scene']}: {sim.topology.n_atoms} segments in "
         f"{int(sim.topology.molecule.max())} fibres; dt = {m.dt:.3g} s "

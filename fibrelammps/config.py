@@ -54,7 +54,7 @@ class Field:
 
 
 SCHEMA: dict[str, Field] = {
-    "scene": Field("str", "shear-cell", "built-in scene name", physics=True),
+    "scene": Field("str", "couette", "built-in scene name", physics=True),
     # fibres
     "fibres.count": Field("int", 1000, "number of fibres", positive=True),
     "fibres.length": Field("quantity", "2.5 mm", "initial fibre length (a whole number of segments)", dim="mm", positive=True),

@@ -67,6 +67,11 @@ class Couette(Scene):
         if v["fibres.orientation"] not in ("isotropic", "aligned", "planar"):
             raise ConfigError("fibres.orientation: expected 'isotropic', 'aligned' or 'planar'")
 
+    def scale_note(self, cfg) -> str:
+        v = cfg.values
+        return (f"couette cell: {v['fibres.count']} fibres of {cfg.raw['fibres.length']}"
+                f" at {100 * v['fibres.weight_fraction']:g} wt% (the paper's cell is {PAPER_CELL})")
+
     def contact_parameters(self, cfg, model) -> dict:
         v = cfg.values
         D = model.diameter
@@ -84,7 +89,7 @@ class Couette(Scene):
 
     def context(self, cfg, model) -> dict:
         c = self.contact_parameters(cfg, model)
-        skin = model.segment_length
+        skin = 0.5 * model.segment_length
         return {
             "contact": {k: f"{val:.10g}" for k, val in c.items()},
             "skin": f"{skin:.10g}",

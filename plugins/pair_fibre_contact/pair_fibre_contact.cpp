@@ -6,15 +6,20 @@
 //   pair_coeff * *
 //
 // Geometry. Beads are segment centres; the centre line of a fibre is the polyline through
-// its beads, extended by half a bond beyond each end bead along the end bond. A per-atom
-// integer i_seg (fix property/atom i_seg ghost yes) says which bonds exist: bit 0 = bonded to
-// tag+1, bit 1 = bonded to tag-1. The piece between bead k and its forward partner k+1 is
-// "segment k" (owned by the lower-tag bead k); it runs over w in [wlo, whi] with
-// x(w) = x_k + w (x_{k+1} - x_k), wlo = -1/2 if k has no backward bond (fibre start) else 0,
-// whi = 3/2 if k+1 has no forward bond (fibre end) else 1. A bead without any bond is a
-// sphere (a point on the centre line) of diameter D.
+// its beads, extended by ext (default 1/2) bond lengths beyond each end bead along the end
+// bond. A per-atom integer i_seg (fix property/atom i_seg ghost yes) says which bonds exist:
+// bit 0 = bonded to tag+1, bit 1 = bonded to tag-1. Segment k -> k+1 has the points
+// x(w) = x_k + w (x_{k+1} - x_k), w in [wlo, whi], wlo = -ext if k has no backward bond (fibre
+// start) else 0, whi = 1 + ext if k+1 has no forward bond (fibre end) else 1. A bead without
+// any bond is a sphere (a point on the centre line) of diameter D.
 //
-// Force. For two segments at shortest centre-line distance d < d_cut:
+// Ownership (who visits a segment in the bead neighbour list): the lower bead k, except for
+// the last segment of a chain of three or more beads, which the end bead k+1 owns, so that no
+// point of an owned piece is farther than one bond from its owner. The single segment of a
+// two-bead fragment is owned by both beads: bead k handles the contacts whose closest point
+// has w <= ~1/2, bead k+1 the others. Bead-pair cutoff: 2 l_max + d_cut (ext <= 1).
+//
+// Force. For two pieces at shortest centre-line distance d < d_cut:
 //   F_N = A exp(-B (2 d / D - 2)) n       (n from the partner's closest point to ours)
 //   F_T = mu_f |F_N| du_t / sqrt(|du_t|^2 + vreg^2)
 // du_t = tangential part of the velocity of the partner's closest point relative to ours
@@ -37,6 +42,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <vector>
 
 #include "../common/fibre_plugin.h"
 
@@ -99,7 +105,37 @@ inline void closest_params(const double *p0, const double *u, const double *q0, 
   }
 }
 
-enum { OWN_NONE = 0, OWN_SPHERE = 1, OWN_SEGMENT = 2, OWN_MISSING = 3 };
+// what an atom owns: nothing, a sphere (no bonds), a whole segment, the lower or upper half
+// of a two-bead fragment's segment, or a segment whose other bead is not present
+enum { OWN_NONE = 0, OWN_SPHERE, OWN_WHOLE, OWN_HALF_LO, OWN_HALF_HI, OWN_MISSING };
+
+// Where the two owners of a two-bead fragment split its segment. The two owners may see the
+// closest point through different periodic copies, i.e. with different rounding; a split at
+// a value that symmetric constructions never produce (unlike w = 1/2, the middle) keeps them
+// from both dropping, or both taking, a contact that sits exactly on the split.
+constexpr double W_SPLIT = 0.5 + 1.234567e-7;
+
+// what one atom owns, packed for the neighbour loop (one cache line)
+struct alignas(64) Piece {
+  double c[3];    // centre of the whole piece (bounding sphere)
+  double rad;     // radius of the bounding sphere
+  int kind;       // OWN_*
+  int lo, hi;     // the segment's beads (lo = hi = the atom for a sphere)
+  int hifwd;      // closest image of hi's forward-bonded neighbour, -1 if none
+  double wlo;     // parameter range of the piece along lo -> hi
+  double span;
+};
+
+// the piece as a line: p0 + s u, s in [0, 1]
+struct Line {
+  double p0[3];
+  double u[3];
+};
+
+inline bool is_segment(int k)
+{
+  return k == OWN_WHOLE || k == OWN_HALF_LO || k == OWN_HALF_HI;
+}
 
 class PairFibreContact : public Pair {
  public:
@@ -114,9 +150,8 @@ class PairFibreContact : public Pair {
     nextra = 3;
     pvector = new double[nextra];
     for (int k = 0; k < nextra; k++) pvector[k] = 0.0;
-    partner = nullptr;
-    kind = nullptr;
-    sgeom = nullptr;
+    fwd = nullptr;
+    bwd = nullptr;
     nmax = 0;
     partner_stamp = -1;
     partner_nall = -1;
@@ -129,9 +164,8 @@ class PairFibreContact : public Pair {
   {
     if (copymode) return;
     delete[] pvector;
-    memory->destroy(partner);
-    memory->destroy(kind);
-    memory->destroy(sgeom);
+    memory->destroy(fwd);
+    memory->destroy(bwd);
     if (allocated) {
       memory->destroy(setflag);
       memory->destroy(cutsq);
@@ -172,7 +206,8 @@ class PairFibreContact : public Pair {
     if (mu_f < 0.0) error->all(FLERR, "pair fibre/contact: mu_f must be >= 0");
     if (d_cut <= 0.0) error->all(FLERR, "pair fibre/contact: d_cut must be > 0");
     if (l_max <= 0.0) error->all(FLERR, "pair fibre/contact: l_max must be > 0");
-    cut_bead = 2.0 * (1.0 + ext) * l_max + d_cut;
+    // no point of an owned piece is farther than one bond from its owner (ext <= 1)
+    cut_bead = 2.0 * l_max + d_cut;
     e_shift = A * D / (2.0 * B) * exp(-B * (2.0 * d_cut / D - 2.0));
   }
 
@@ -213,32 +248,26 @@ class PairFibreContact : public Pair {
       error->all(FLERR, "pair fibre/contact: i_seg must be communicated to ghosts "
                         "(fix property/atom i_seg ghost yes)");
 
-    if (mu_f > 0.0) {
-      if (!comm->ghost_velocity)
-        error->all(FLERR, "pair fibre/contact with mu_f > 0 requires comm_modify vel yes");
-      if (domain->deform_vremap)
-        error->all(FLERR, "pair fibre/contact adds the affine flow itself: use fix deform "
-                          "remap x (not remap v)");
-    }
+    if (mu_f > 0.0 && !comm->ghost_velocity)
+      error->all(FLERR, "pair fibre/contact with mu_f > 0 requires comm_modify vel yes");
 
     double need = cut_bead + neighbor->skin + l_max;
     if (comm->mode == Comm::SINGLE) {
       if (comm->cutghostuser < need * (1.0 - 1.0e-12))
         error->all(FLERR,
-                   "pair fibre/contact needs comm_modify cutoff >= (3+2*ext)*l_max + d_cut + "
-                   "skin = "
+                   "pair fibre/contact needs comm_modify cutoff >= 3*l_max + d_cut + skin = "
                    "{:.8g} (have {:.8g}), so that the partner bead of every ghost segment "
                    "owner is present",
                    need, comm->cutghostuser);
     } else if (comm->me == 0) {
       error->warning(FLERR, "pair fibre/contact: cannot check the multi-mode comm cutoff; it "
-                            "must be >= (3+2*ext)*l_max + d_cut + skin");
+                            "must be >= 3*l_max + d_cut + skin");
     }
 
     if (force->special_lj[3] == 0.0 && comm->me == 0)
-      error->warning(FLERR, "pair fibre/contact: special_bonds lj 1-4 factor is 0, so segments "
-                            "two segments apart along a chain never interact; use "
-                            "special_bonds lj 0 0 1");
+      error->warning(FLERR, "pair fibre/contact: special_bonds lj 1-4 factor is 0, so some "
+                            "segment pairs two segments apart along a chain are missing from "
+                            "the neighbour list; use special_bonds lj 0 0 1");
 
     if (vreg_user > 0.0)
       vreg = vreg_user;
@@ -246,8 +275,17 @@ class PairFibreContact : public Pair {
       vreg = 1.0e-6 * D / update->dt;
 
     small_len2 = 1.0e-24 * l_max * l_max;
-    partner_stamp = -1;    // rebuild the partner cache on the next compute
+    partner_stamp = -1;    // rebuild the partner cache and the trimmed list on the next compute
+    trim_stamp = -1;
     neighbor->add_request(this, NeighConst::REQ_DEFAULT);
+  }
+
+  // domain->deform_vremap is set in Domain::init(), after the pair style's init
+  void setup() override
+  {
+    if (mu_f > 0.0 && domain->deform_vremap)
+      error->all(FLERR, "pair fibre/contact adds the affine flow itself: use fix deform "
+                        "remap x (not remap v)");
   }
 
   double init_one(int i, int j) override
@@ -268,15 +306,24 @@ class PairFibreContact : public Pair {
     int nall = nlocal + atom->nghost;
     int *seg = atom->ivector[seg_index];
 
+    bigint stamp_before = partner_stamp;
     update_partners(nall);
-    build_geometry(nall, x, seg);
+    if (!build_geometry(nall, x, seg)) {
+      // a cached partner of an owned atom is farther than l_max: the closest image may have
+      // changed since the cache was built; rebuild once (check_length errors if it persists)
+      update_partners(nall, true);
+      build_geometry(nall, x, seg);
+      stamp_before = -2;
+    }
+    if (trim_stamp != neighbor->ncalls || stamp_before != partner_stamp ||
+        (int) trim_start.size() != list->inum + 1)
+      build_trim(x, tag);
 
     const bool friction = mu_f > 0.0;
     // affine velocity difference du = M (X_a - X_b), M = hdot h^-1 (both upper triangular)
     double M[3][3] = {{0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}, {0.0, 0.0, 0.0}};
     if (friction) affine_matrix(M);
 
-    const double cut_bead_sq = cut_bead * cut_bead;
     const double d_cut_sq = d_cut * d_cut;
     const double two_over_D = 2.0 / D;
     const double e_pref = A * D / (2.0 * B);
@@ -284,77 +331,89 @@ class PairFibreContact : public Pair {
 
     int inum = list->inum;
     int *ilist = list->ilist;
-    int *numneigh = list->numneigh;
-    int **firstneigh = list->firstneigh;
+
+    const Piece *P = pieces.data();
+    const Line *Ln = lines.data();
 
     for (int ii = 0; ii < inum; ii++) {
       int i = ilist[ii];
-      int ki = kind[i];
+      const Piece &pi = P[i];
+      const int ki = pi.kind;
       if (ki == OWN_NONE) continue;
       if (ki == OWN_MISSING)
-        error->one(FLERR, "pair fibre/contact: partner of atom {} (tag {}) not found",
-                   tag[i], tag[i] + 1);
-      const double *gi = sgeom[i];
+        error->one(FLERR, "pair fibre/contact: bonded partner of atom {} not found", tag[i]);
       check_length(i, tag);
-      tagint ti = tag[i];
-      int pi = (ki == OWN_SEGMENT) ? partner[i] : -1;
-      int *jlist = firstneigh[i];
-      int jnum = numneigh[i];
+      const bool segi = is_segment(ki);
+      const int loi = pi.lo, hii = pi.hi;
+      const double cix = pi.c[0], ciy = pi.c[1], ciz = pi.c[2];
+      const double radi = pi.rad + d_cut;
+      const int *jlist = trim_j.data() + trim_start[ii];
+      const int jnum = trim_start[ii + 1] - trim_start[ii];
 
       for (int jj = 0; jj < jnum; jj++) {
-        int j = jlist[jj] & NEIGHMASK;
-        int kj = kind[j];
-        if (kj == OWN_NONE) continue;
-        double dx = x[i][0] - x[j][0], dy = x[i][1] - x[j][1], dz = x[i][2] - x[j][2];
-        if (dx * dx + dy * dy + dz * dz >= cut_bead_sq) continue;
-        if (kj == OWN_MISSING)
-          error->one(FLERR,
-                     "pair fibre/contact: partner (tag {}) of ghost segment owner {} not "
-                     "present; set comm_modify cutoff >= (3+2*ext)*l_max + d_cut + skin = "
-                     "{:.8g}",
-                     tag[j] + 1, tag[j], cut_bead + neighbor->skin + l_max);
-        tagint tj = tag[j];
-        int pj = (kj == OWN_SEGMENT) ? partner[j] : -1;
-
-        // exclusions: pieces sharing a bead, and pieces one bonded segment apart
-        if (ki == OWN_SEGMENT && kj == OWN_SEGMENT) {
-          if (tj == ti + 1 && pi == j) continue;
-          if (ti == tj + 1 && pj == i) continue;
-          if (tj == ti + 2 && (seg[pi] & 1) && partner[pi] == j) continue;
-          if (ti == tj + 2 && (seg[pj] & 1) && partner[pj] == i) continue;
-        }
-
-        const double *gj = sgeom[j];
-        if (kj == OWN_SEGMENT) check_length(j, tag);
-        // bounding spheres
-        double cx = gi[6] - gj[6], cy = gi[7] - gj[7], cz = gi[8] - gj[8];
-        double rr = gi[9] + gj[9] + d_cut;
+        int j = jlist[jj];
+        const Piece &pj = P[j];
+        const int kj = pj.kind;
+        // bounding spheres of the whole pieces
+        double cx = cix - pj.c[0], cy = ciy - pj.c[1], cz = ciz - pj.c[2];
+        double rr = radi + pj.rad;
         if (cx * cx + cy * cy + cz * cz >= rr * rr) continue;
 
+        const bool segj = is_segment(kj);
+        const int loj = pj.lo, hij = pj.hi;
+        const Line &li = Ln[i], &lj = Ln[j];
+
+        // the distance between the two infinite lines bounds the piece distance from below:
+        // reject when it exceeds d_cut (not for (nearly) parallel pieces, where w -> 0)
+        if (segi && segj) {
+          const double *u = li.u, *vv = lj.u;
+          double w0 = u[1] * vv[2] - u[2] * vv[1];
+          double w1 = u[2] * vv[0] - u[0] * vv[2];
+          double w2 = u[0] * vv[1] - u[1] * vv[0];
+          double ww = w0 * w0 + w1 * w1 + w2 * w2;
+          double rw = (li.p0[0] - lj.p0[0]) * w0 + (li.p0[1] - lj.p0[1]) * w1 +
+              (li.p0[2] - lj.p0[2]) * w2;
+          if (rw * rw > d_cut_sq * ww && ww > 1.0e-8 * dot3(u, u) * dot3(vv, vv)) continue;
+        }
+
+        // closest points, always computed in the same order (by tag of the lower bead, then
+        // by position) so that the two owners of a two-bead fragment decide its half alike
+        bool swap = tag[loi] > tag[loj] ||
+            (tag[loi] == tag[loj] &&
+             (x[loi][0] > x[loj][0] ||
+              (x[loi][0] == x[loj][0] &&
+               (x[loi][1] > x[loj][1] || (x[loi][1] == x[loj][1] && x[loi][2] > x[loj][2])))));
         double s, t;
-        closest_params(gi, gi + 3, gj, gj + 3, small_len2, s, t);
-        double Xi[3] = {gi[0] + s * gi[3], gi[1] + s * gi[4], gi[2] + s * gi[5]};
-        double Xj[3] = {gj[0] + t * gj[3], gj[1] + t * gj[4], gj[2] + t * gj[5]};
+        if (swap)
+          closest_params(lj.p0, lj.u, li.p0, li.u, small_len2, t, s);
+        else
+          closest_params(li.p0, li.u, lj.p0, lj.u, small_len2, s, t);
+
+        double wi = segi ? pi.wlo + s * pi.span : 0.0;
+        double wj = segj ? pj.wlo + t * pj.span : 0.0;
+        if ((ki == OWN_HALF_LO && wi > W_SPLIT) || (ki == OWN_HALF_HI && wi <= W_SPLIT)) continue;
+        if ((kj == OWN_HALF_LO && wj > W_SPLIT) || (kj == OWN_HALF_HI && wj <= W_SPLIT)) continue;
+
+        double Xi[3] = {li.p0[0] + s * li.u[0], li.p0[1] + s * li.u[1], li.p0[2] + s * li.u[2]};
+        double Xj[3] = {lj.p0[0] + t * lj.u[0], lj.p0[1] + t * lj.u[1], lj.p0[2] + t * lj.u[2]};
         double del[3] = {Xi[0] - Xj[0], Xi[1] - Xj[1], Xi[2] - Xj[2]};
         double dsq = dot3(del, del);
         if (dsq >= d_cut_sq) continue;
         double d = sqrt(dsq);
+        if (segj) check_length(j, tag);
 
         double n[3];
-        unit_normal(del, d, gi, gj, n);
+        unit_normal(del, d, pi, pj, li, lj, n);
 
         double ex = exp(-B * (two_over_D * d - 2.0));
         double fn = A * ex;
         double F[3] = {fn * n[0], fn * n[1], fn * n[2]};    // force on i's piece
 
-        double wi = (ki == OWN_SEGMENT) ? gi[10] + s * gi[11] : 0.0;
-        double wj = (kj == OWN_SEGMENT) ? gj[10] + t * gj[11] : 0.0;
-
         if (friction && fn > 0.0) {
           double du[3];
           for (int k = 0; k < 3; k++) {
-            double ui = (ki == OWN_SEGMENT) ? (1.0 - wi) * v[i][k] + wi * v[pi][k] : v[i][k];
-            double uj = (kj == OWN_SEGMENT) ? (1.0 - wj) * v[j][k] + wj * v[pj][k] : v[j][k];
+            double ui = segi ? (1.0 - wi) * v[loi][k] + wi * v[hii][k] : v[i][k];
+            double uj = segj ? (1.0 - wj) * v[loj][k] + wj * v[hij][k] : v[j][k];
             du[k] = uj - ui - (M[k][0] * del[0] + M[k][1] * del[1] + M[k][2] * del[2]);
           }
           double un = dot3(du, n);
@@ -365,18 +424,18 @@ class PairFibreContact : public Pair {
           F[2] += ft * ut[2];
         }
 
-        // distribute (lever rule)
-        double fi_k[3], fi_p[3], fj_k[3], fj_p[3];
+        // distribute (lever rule); a sphere is its own lo bead with w = 0
+        double fi_lo[3], fi_hi[3], fj_lo[3], fj_hi[3];
         for (int k = 0; k < 3; k++) {
-          fi_k[k] = (1.0 - wi) * F[k];
-          fi_p[k] = wi * F[k];
-          fj_k[k] = -(1.0 - wj) * F[k];
-          fj_p[k] = -wj * F[k];
+          fi_lo[k] = (1.0 - wi) * F[k];
+          fi_hi[k] = wi * F[k];
+          fj_lo[k] = -(1.0 - wj) * F[k];
+          fj_hi[k] = -wj * F[k];
         }
-        f[i][0] += fi_k[0]; f[i][1] += fi_k[1]; f[i][2] += fi_k[2];
-        f[j][0] += fj_k[0]; f[j][1] += fj_k[1]; f[j][2] += fj_k[2];
-        if (pi >= 0) { f[pi][0] += fi_p[0]; f[pi][1] += fi_p[1]; f[pi][2] += fi_p[2]; }
-        if (pj >= 0) { f[pj][0] += fj_p[0]; f[pj][1] += fj_p[1]; f[pj][2] += fj_p[2]; }
+        f[loi][0] += fi_lo[0]; f[loi][1] += fi_lo[1]; f[loi][2] += fi_lo[2];
+        f[loj][0] += fj_lo[0]; f[loj][1] += fj_lo[1]; f[loj][2] += fj_lo[2];
+        if (segi) { f[hii][0] += fi_hi[0]; f[hii][1] += fi_hi[1]; f[hii][2] += fi_hi[2]; }
+        if (segj) { f[hij][0] += fj_hi[0]; f[hij][1] += fj_hi[1]; f[hij][2] += fj_hi[2]; }
 
         ncontact += 1.0;
         if (d < D) {
@@ -386,7 +445,7 @@ class PairFibreContact : public Pair {
 
         if (evflag) {
           double evdwl = eflag ? e_pref * ex - e_shift : 0.0;
-          tally(i, pi, j, pj, evdwl, fi_k, fi_p, fj_k, fj_p, x);
+          tally(loi, segi ? hii : -1, loj, segj ? hij : -1, evdwl, fi_lo, fi_hi, fj_lo, fj_hi, x);
         }
       }
     }
@@ -401,7 +460,8 @@ class PairFibreContact : public Pair {
   double memory_usage() override
   {
     double bytes = Pair::memory_usage();
-    bytes += (double) nmax * (2 * sizeof(int) + NGEOM * sizeof(double));
+    bytes += (double) nmax * (2 * sizeof(int) + sizeof(Piece) + sizeof(Line));
+    bytes += (double) (trim_start.capacity() + trim_j.capacity()) * sizeof(int);
     return bytes;
   }
 
@@ -416,18 +476,20 @@ class PairFibreContact : public Pair {
   }
 
  protected:
-  // per-atom geometry: p0[3], u[3], centre[3], radius, wlo, wspan
-  static constexpr int NGEOM = 12;
-
   double A = 0.0, B = 1.0, D = 1.0, mu_f = 0.0, d_cut = 1.0, l_max = 1.0;
   double vreg_user, vreg, ext = 0.5;
   double cut_bead = 1.0, e_shift = 0.0, small_len2 = 0.0;
   int seg_index;
 
   int nmax;
-  int *partner;    // closest image of tag+1 (-1 if absent), cached per neighbour build
-  int *kind;       // OWN_* per atom
-  double **sgeom;
+  int *fwd, *bwd;    // closest image of tag+1 / tag-1 (-1 if absent), cached per build
+  std::vector<Piece> pieces;
+  std::vector<Line> lines;
+  // trimmed list (CSR over the half list's i atoms): the pairs whose bounding spheres are
+  // within d_cut + (2 + 2 ext) skin at the last build and that are not excluded; rebuilt with
+  // the neighbour list
+  std::vector<int> trim_start, trim_j;
+  bigint trim_stamp = -1;
   bigint partner_stamp;
   int partner_nall;
 
@@ -445,92 +507,211 @@ class PairFibreContact : public Pair {
   {
     if (nall <= nmax) return;
     nmax = nall + nall / 4 + 16;
-    memory->destroy(partner);
-    memory->destroy(kind);
-    memory->destroy(sgeom);
-    memory->create(partner, nmax, "pair:fibre_partner");
-    memory->create(kind, nmax, "pair:fibre_kind");
-    memory->create(sgeom, nmax, NGEOM, "pair:fibre_geom");
+    memory->destroy(fwd);
+    memory->destroy(bwd);
+    memory->create(fwd, nmax, "pair:fibre_fwd");
+    memory->create(bwd, nmax, "pair:fibre_bwd");
+    pieces.resize(nmax);
+    lines.resize(nmax);
     partner_stamp = -1;
   }
 
-  // The closest image of tag+1 for every owned and ghost atom. Indices only change when the
-  // neighbour lists are rebuilt (exchange, borders, sorting), so cache them per build.
-  void update_partners(int nall)
+  int image_of(int a, tagint t)
+  {
+    if (t < 1 || t > atom->map_tag_max) return -1;
+    int m = atom->map(t);
+    return (m >= 0) ? domain->closest_image(a, m) : -1;
+  }
+
+  // The closest images of tag+1 and tag-1 for every owned and ghost atom. Indices only change
+  // when the neighbour lists are rebuilt (exchange, borders, sorting): cache them per build.
+  void update_partners(int nall, bool force_rebuild = false)
   {
     grow(nall);
-    if (partner_stamp == neighbor->ncalls && partner_nall == nall) return;
     tagint *tag = atom->tag;
-    tagint maxtag = atom->map_tag_max;
-    for (int a = 0; a < nall; a++) {
-      tagint t1 = tag[a] + 1;
-      int p = -1;
-      if (t1 <= maxtag) {
-        int m = atom->map(t1);
-        if (m >= 0) p = domain->closest_image(a, m);
+    if (!force_rebuild && partner_stamp == neighbor->ncalls && partner_nall == nall) {
+      // cheap consistency check of the cache
+      bool ok = true;
+      for (int a = 0; a < nall && ok; a++) {
+        int p = fwd[a], q = bwd[a];
+        if (p >= 0 && (p >= nall || tag[p] != tag[a] + 1)) ok = false;
+        if (q >= 0 && (q >= nall || tag[q] != tag[a] - 1)) ok = false;
       }
-      partner[a] = p;
+      if (ok) return;
+    }
+    for (int a = 0; a < nall; a++) {
+      fwd[a] = image_of(a, tag[a] + 1);
+      bwd[a] = image_of(a, tag[a] - 1);
     }
     partner_stamp = neighbor->ncalls;
     partner_nall = nall;
   }
 
-  void build_geometry(int nall, double **x, int *seg)
+  void set_segment(int a, int l, int h, int kd, double **x, int *seg)
+  {
+    Piece &pc = pieces[a];
+    Line &ln = lines[a];
+    double e[3] = {x[h][0] - x[l][0], x[h][1] - x[l][1], x[h][2] - x[l][2]};
+    double wlo = (seg[l] & 2) ? 0.0 : -ext;
+    double whi = (seg[h] & 1) ? 1.0 : 1.0 + ext;
+    double span = whi - wlo;
+    double wc = 0.5 * (wlo + whi);
+    for (int k = 0; k < 3; k++) {
+      ln.p0[k] = x[l][k] + wlo * e[k];
+      ln.u[k] = span * e[k];
+      pc.c[k] = x[l][k] + wc * e[k];
+    }
+    pc.rad = 0.5 * span * sqrt(dot3(e, e));
+    pc.wlo = wlo;
+    pc.span = span;
+    pc.lo = l;
+    pc.hi = h;
+    pc.hifwd = (seg[h] & 1) ? fwd[h] : -1;
+    pc.kind = kd;
+  }
+
+  // per-step geometry of what every atom owns; returns false if the cached partner of an
+  // owned atom is farther than l_max (cache possibly stale; ghosts far out in the shell may
+  // legitimately see only a wrong image of their partner and are checked when used)
+  bool build_geometry(int nall, double **x, int *seg)
   {
     int nlocal = atom->nlocal;
+    tagint *tag = atom->tag;
+    bool ok = true;
+    const double lmax_sq = l_max * l_max;
     for (int a = 0; a < nall; a++) {
       int sa = seg[a];
-      double *g = sgeom[a];
+      Piece &pc = pieces[a];
+      pc.lo = pc.hi = a;
+      pc.hifwd = -1;
+      if (sa == 0) {
+        Line &ln = lines[a];
+        for (int k = 0; k < 3; k++) {
+          ln.p0[k] = x[a][k];
+          ln.u[k] = 0.0;
+          pc.c[k] = x[a][k];
+        }
+        pc.rad = pc.wlo = pc.span = 0.0;
+        pc.kind = OWN_SPHERE;
+        continue;
+      }
+      int l, h, kd;
       if (sa & 1) {
-        int p = partner[a];
+        int p = fwd[a];
         if (p < 0) {
-          kind[a] = OWN_MISSING;
+          pc.kind = OWN_MISSING;
           continue;
         }
         if (a < nlocal && !(seg[p] & 2))
           error->one(FLERR,
                      "pair fibre/contact: i_seg inconsistent: atom {} is bonded forward "
                      "(bit 0) but atom {} has no backward bond (bit 1)",
-                     atom->tag[a], atom->tag[a] + 1);
-        double e[3] = {x[p][0] - x[a][0], x[p][1] - x[a][1], x[p][2] - x[a][2]};
-        double wlo = (sa & 2) ? 0.0 : -ext;
-        double whi = (seg[p] & 1) ? 1.0 : 1.0 + ext;
-        double span = whi - wlo;
-        double wc = 0.5 * (wlo + whi);
-        for (int k = 0; k < 3; k++) {
-          g[k] = x[a][k] + wlo * e[k];
-          g[3 + k] = span * e[k];
-          g[6 + k] = x[a][k] + wc * e[k];
+                     tag[a], tag[a] + 1);
+        if (seg[p] & 1)
+          kd = OWN_WHOLE;    // not the last segment
+        else if (sa & 2)
+          kd = OWN_NONE;    // last segment of a longer chain: the end bead owns it
+        else
+          kd = OWN_HALF_LO;    // two-bead fragment
+        l = a;
+        h = p;
+      } else {    // backward bond only: the end bead of a chain
+        int q = bwd[a];
+        if (q < 0) {
+          pc.kind = OWN_MISSING;
+          continue;
         }
-        g[9] = 0.5 * span * sqrt(dot3(e, e));
-        g[10] = wlo;
-        g[11] = span;
-        kind[a] = OWN_SEGMENT;
-      } else if (sa == 0) {
-        for (int k = 0; k < 3; k++) {
-          g[k] = x[a][k];
-          g[3 + k] = 0.0;
-          g[6 + k] = x[a][k];
+        if (a < nlocal && !(seg[q] & 1))
+          error->one(FLERR,
+                     "pair fibre/contact: i_seg inconsistent: atom {} is bonded backward "
+                     "(bit 1) but atom {} has no forward bond (bit 0)",
+                     tag[a], tag[a] - 1);
+        kd = (seg[q] & 2) ? OWN_WHOLE : OWN_HALF_HI;
+        l = q;
+        h = a;
+      }
+      if (a < nlocal) {
+        double ex = x[h][0] - x[l][0], ey = x[h][1] - x[l][1], ez = x[h][2] - x[l][2];
+        if (ex * ex + ey * ey + ez * ez > lmax_sq) ok = false;
+      }
+      if (kd == OWN_NONE) {
+        pc.kind = OWN_NONE;
+        continue;
+      }
+      set_segment(a, l, h, kd, x, seg);
+    }
+    return ok;
+  }
+
+  // The pairs of the half list that can interact before the next rebuild. Between builds each
+  // pair's relative displacement stays below the skin (what the neighbour list itself relies
+  // on). A piece centre is a convex combination of its two beads, so it moves by < skin
+  // relative to another centre, and a radius (span/2 |bond|, span <= 1 + 2 ext) changes by
+  // < (1/2 + ext) skin: |c_i - c_j| - rad_i - rad_j changes by < (2 + 2 ext) skin.
+  // Exclusions are fixed between builds (indices and i_seg do not change): applied here once.
+  void build_trim(double **x, tagint *tag)
+  {
+    const int inum = list->inum;
+    const int *ilist = list->ilist;
+    const int *numneigh = list->numneigh;
+    int **firstneigh = list->firstneigh;
+    const double margin = d_cut + (2.0 + 2.0 * ext) * neighbor->skin;
+    const double cut_list = cut_bead + neighbor->skin;
+    const double cut_list_sq = cut_list * cut_list;
+    const Piece *P = pieces.data();
+    trim_start.resize(inum + 1);
+    trim_j.clear();
+    for (int ii = 0; ii < inum; ii++) {
+      trim_start[ii] = (int) trim_j.size();
+      int i = ilist[ii];
+      const Piece &pi = P[i];
+      if (pi.kind == OWN_NONE) continue;
+      if (pi.kind == OWN_MISSING)
+        error->one(FLERR, "pair fibre/contact: bonded partner of atom {} not found", tag[i]);
+      const bool segi = is_segment(pi.kind);
+      const int *jl = firstneigh[i];
+      const int jnum = numneigh[i];
+      for (int jj = 0; jj < jnum; jj++) {
+        int j = jl[jj] & NEIGHMASK;
+        const Piece &pj = P[j];
+        if (pj.kind == OWN_NONE) continue;
+        if (pj.kind == OWN_MISSING) {
+          double dx = x[i][0] - x[j][0], dy = x[i][1] - x[j][1], dz = x[i][2] - x[j][2];
+          if (dx * dx + dy * dy + dz * dz < cut_list_sq)
+            error->one(FLERR,
+                       "pair fibre/contact: bonded partner of ghost atom {} not present; set "
+                       "comm_modify cutoff >= 3*l_max + d_cut + skin = {:.8g}",
+                       tag[j], cut_bead + neighbor->skin + l_max);
+          continue;
         }
-        g[9] = 0.0;
-        g[10] = 0.0;
-        g[11] = 0.0;
-        kind[a] = OWN_SPHERE;
-      } else {
-        kind[a] = OWN_NONE;
+        double cx = pi.c[0] - pj.c[0], cy = pi.c[1] - pj.c[1], cz = pi.c[2] - pj.c[2];
+        double rr = pi.rad + pj.rad + margin;
+        if (cx * cx + cy * cy + cz * cz >= rr * rr) continue;
+        // exclusions (the copies must be chain neighbours, i.e. the very same atom indices):
+        // the two halves of one segment, segments sharing a bead, segments one bonded
+        // segment apart
+        if (segi && is_segment(pj.kind)) {
+          if (pi.lo == pj.lo && pi.hi == pj.hi) continue;
+          if (pi.hi == pj.lo || pj.hi == pi.lo) continue;
+          if (pi.hifwd == pj.lo || pj.hifwd == pi.lo) continue;
+        }
+        trim_j.push_back(j);
       }
     }
+    trim_start[inum] = (int) trim_j.size();
+    trim_stamp = neighbor->ncalls;
   }
 
   void check_length(int a, tagint *tag)
   {
-    if (kind[a] != OWN_SEGMENT) return;
-    double len = sgeom[a][9] * 2.0 / sgeom[a][11];
+    const Piece &pc = pieces[a];
+    if (!is_segment(pc.kind)) return;
+    double len = 2.0 * pc.rad / pc.span;
     if (len > l_max)
       error->one(FLERR,
                  "pair fibre/contact: bond {}-{} has length {:.6g} > l_max = {:.6g} (raise "
                  "l_max, or the comm cutoff if this is a wrong periodic image)",
-                 tag[a], tag[a] + 1, len, l_max);
+                 tag[pc.lo], tag[pc.hi], len, l_max);
   }
 
   void affine_matrix(double M[3][3])
@@ -551,7 +732,8 @@ class PairFibreContact : public Pair {
 
   // unit vector along del (from the partner's closest point to ours); when the centre lines
   // touch (d ~ 0) fall back to the centre-to-centre direction, then to the common normal.
-  void unit_normal(const double *del, double d, const double *gi, const double *gj, double *n)
+  void unit_normal(const double *del, double d, const Piece &pi, const Piece &pj,
+                   const Line &li, const Line &lj, double *n)
   {
     if (d > 1.0e-12 * D) {
       n[0] = del[0] / d;
@@ -559,7 +741,7 @@ class PairFibreContact : public Pair {
       n[2] = del[2] / d;
       return;
     }
-    double c[3] = {gi[6] - gj[6], gi[7] - gj[7], gi[8] - gj[8]};
+    double c[3] = {pi.c[0] - pj.c[0], pi.c[1] - pj.c[1], pi.c[2] - pj.c[2]};
     double cl = sqrt(dot3(c, c));
     if (cl > 1.0e-12 * D) {
       n[0] = c[0] / cl;
@@ -567,7 +749,7 @@ class PairFibreContact : public Pair {
       n[2] = c[2] / cl;
       return;
     }
-    const double *u = gi + 3, *w = gj + 3;
+    const double *u = li.u, *w = lj.u;
     double x[3] = {u[1] * w[2] - u[2] * w[1], u[2] * w[0] - u[0] * w[2],
                    u[0] * w[1] - u[1] * w[0]};
     double xl = sqrt(dot3(x, x));

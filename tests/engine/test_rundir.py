@@ -96,11 +96,11 @@ def test_large_user_timestep_warns_and_an_unstable_run_stops_with_advice(tmp_pat
 
 def test_cli_default_run_and_rerun(tmp_path):
     env = {**os.environ}
-    args = [sys.executable, "-m", "fibrelammps.cli", "run", "--quiet", "--set", "run.duration=0.1 s",
-            "--set", "fibres.count=3"]
+    args = [sys.executable, "-m", "fibrelammps.cli", "run", "--quiet", "--set", "run.duration=0.02 s",
+            "--set", "run.output_interval=0.01 s"]
     r = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
     assert r.returncode == 0, r.stderr
     runs = [p for p in (tmp_path / "runs").iterdir()]
-    assert len(runs) == 1 and runs[0].name.startswith("shear-cell-")
+    assert len(runs) == 1 and runs[0].name.startswith("couette-")
     r2 = subprocess.run(args, cwd=tmp_path, capture_output=True, text=True, timeout=600, env=env)
     assert r2.returncode == 0 and "exists" in r2.stdout
