@@ -94,7 +94,7 @@ SCHEMA: dict[str, Field] = {
     "contact.A": Field("quantity", "500 uN", "excluded-volume force constant A of F = A exp(-B(2d/D - 2)) (a force; the paper's 250-1665 read as uN)", dim="uN", nonnegative=True),
     "contact.B": Field("float", 2.0, "excluded-volume decay constant B", lo=0.0, hi=100.0),
     "contact.friction": Field("float", 0.0, "Coulomb friction coefficient mu_f between fibres (eq. 15; the paper gives no value)", nonnegative=True, hi=10.0),
-    "contact.cutoff": Field("float", 1.0e-4, "contact force cut off where F/A falls below this", lo=0.0, hi=0.1),
+    "contact.cutoff": Field("float", 2.5e-3, "contact force cut off where F/A falls below this (2.5e-3: d_cut = 2.5 D at B = 2)", lo=0.0, hi=0.1),
     # run
     "run.duration": Field("quantity", "1 s", "simulated time", dim="s", positive=True),
     "run.timestep": Field("quantity", "auto", "time step, or 'auto' (derived from the stability limits)", dim="s", positive=True, auto=True),

@@ -93,8 +93,8 @@ class Couette(Scene):
         return {
             "contact": {k: f"{val:.10g}" for k, val in c.items()},
             "skin": f"{skin:.10g}",
-            # the partner bead of every ghost segment owner must be present
-            "comm_cutoff": f"{4.0 * c['l_max'] + c['d_cut'] + skin + 1e-6:.10g}",
+            # the partner bead of every ghost segment owner must be present (plugin README)
+            "comm_cutoff": f"{3.0 * c['l_max'] + c['d_cut'] + skin + 1e-6:.10g}",
         }
 
     def plugins(self, cfg) -> list:

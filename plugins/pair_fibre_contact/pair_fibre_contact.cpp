@@ -2,7 +2,7 @@
 // segments of bead chains (paper eq. 13-15). See README.md in this folder for the syntax,
 // the physics, the cutoff rules and the assumptions.
 //
-//   pair_style fibre/contact A B D mu_f d_cut l_max [vreg V]
+//   pair_style fibre/contact A B D mu_f d_cut l_max [vreg V] [zeta Z] [ext E]
 //   pair_coeff * *
 //
 // Geometry. Beads are segment centres; the centre line of a fibre is the polyline through
@@ -22,6 +22,8 @@
 // Force. For two pieces at shortest centre-line distance d < d_cut:
 //   F_N = A exp(-B (2 d / D - 2)) n       (n from the partner's closest point to ours)
 //   F_T = mu_f |F_N| du_t / sqrt(|du_t|^2 + vreg^2)
+//         (with zeta Z: vreg raised per contact to 2 mu_f |F_N| (g_i + g_j), g = ((1-w)^2+w^2)/Z,
+//          so that the explicit friction update does not chatter)
 // du_t = tangential part of the velocity of the partner's closest point relative to ours
 // (bead velocities interpolated along each segment plus the affine box-deformation flow).
 // A force F at parameter w of segment k goes (1-w) F to bead k and w F to bead k+1 (lever rule,
@@ -177,7 +179,7 @@ class PairFibreContact : public Pair {
     if (narg < 6)
       error->all(FLERR,
                  "Illegal pair_style fibre/contact command: expected A B D mu_f d_cut l_max "
-                 "[vreg V] [ext E]");
+                 "[vreg V] [zeta Z] [ext E]");
     A = utils::numeric(FLERR, arg[0], false, lmp);
     B = utils::numeric(FLERR, arg[1], false, lmp);
     D = utils::numeric(FLERR, arg[2], false, lmp);
@@ -185,6 +187,7 @@ class PairFibreContact : public Pair {
     d_cut = utils::numeric(FLERR, arg[4], false, lmp);
     l_max = utils::numeric(FLERR, arg[5], false, lmp);
     vreg_user = -1.0;
+    zeta_stab = -1.0;
     ext = 0.5;
     for (int iarg = 6; iarg < narg; iarg += 2) {
       if (iarg + 1 >= narg)
@@ -192,12 +195,16 @@ class PairFibreContact : public Pair {
       if (strcmp(arg[iarg], "vreg") == 0) {
         vreg_user = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
         if (vreg_user <= 0.0) error->all(FLERR, "pair fibre/contact: vreg must be > 0");
+      } else if (strcmp(arg[iarg], "zeta") == 0) {
+        zeta_stab = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
+        if (zeta_stab <= 0.0) error->all(FLERR, "pair fibre/contact: zeta must be > 0");
       } else if (strcmp(arg[iarg], "ext") == 0) {
         ext = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
         if (ext < 0.0 || ext > 1.0)
           error->all(FLERR, "pair fibre/contact: ext must be in [0, 1]");
       } else {
-        error->all(FLERR, "Illegal pair_style fibre/contact keyword {}: vreg or ext", arg[iarg]);
+        error->all(FLERR, "Illegal pair_style fibre/contact keyword {}: vreg, zeta or ext",
+                   arg[iarg]);
       }
     }
     if (A < 0.0) error->all(FLERR, "pair fibre/contact: A must be >= 0");
@@ -418,7 +425,17 @@ class PairFibreContact : public Pair {
           }
           double un = dot3(du, n);
           double ut[3] = {du[0] - un * n[0], du[1] - un * n[1], du[2] - un * n[2]};
-          double ft = mu_f * fn / sqrt(dot3(ut, ut) + vreg * vreg);
+          double vr = vreg;
+          if (zeta_stab > 0.0) {
+            // one explicit step changes du_t by -(g_i + g_j) F_T, g = ((1-w)^2 + w^2)/zeta
+            // (a free segment's point mobility); keep the slope of F_T(du_t) below
+            // 1/(2 (g_i + g_j)) so that the update does not oscillate with growing amplitude
+            double g = (segi ? (1.0 - wi) * (1.0 - wi) + wi * wi : 1.0) +
+                (segj ? (1.0 - wj) * (1.0 - wj) + wj * wj : 1.0);
+            double vs = 2.0 * mu_f * fn * g / zeta_stab;
+            if (vs > vr) vr = vs;
+          }
+          double ft = mu_f * fn / sqrt(dot3(ut, ut) + vr * vr);
           F[0] += ft * ut[0];
           F[1] += ft * ut[1];
           F[2] += ft * ut[2];
@@ -478,6 +495,7 @@ class PairFibreContact : public Pair {
  protected:
   double A = 0.0, B = 1.0, D = 1.0, mu_f = 0.0, d_cut = 1.0, l_max = 1.0;
   double vreg_user, vreg, ext = 0.5;
+  double zeta_stab = -1.0;    // bead drag for the friction stabilisation (off if <= 0)
   double cut_bead = 1.0, e_shift = 0.0, small_len2 = 0.0;
   int seg_index;
 

@@ -352,7 +352,7 @@ def excluded(p, q, seg):
 
 
 def reference(sysm, A=250.0, B=2.0, Dd=D, mu=0.0, d_cut=2 * D, M=None, vreg=None, ext=0.5,
-              only=None, want_pairs=False):
+              only=None, want_pairs=False, zeta=None):
     """Per-atom forces, energy and the list of contacts of the whole periodic system.
 
     M: affine velocity gradient (du = M dx); vreg: friction regularisation velocity;
@@ -411,7 +411,11 @@ def reference(sysm, A=250.0, B=2.0, Dd=D, mu=0.0, d_cut=2 * D, M=None, vreg=None
 
                     du = vel(q, wq) - vel(p, wp) + M @ (Xq - Xp)
                     ut = du - (du @ nv) * nv
-                    Fp = Fp + mu * fn * ut / np.sqrt(ut @ ut + vreg**2)
+                    vr = vreg
+                    if zeta is not None:  # stabilised: slope of F_T below 1/(2 mobility)
+                        g = sum(1.0 if pc["par"] is None else (1 - w) ** 2 + w**2 for pc, w in ((p, wp), (q, wq)))
+                        vr = max(vreg, 2 * mu * fn * g / zeta)
+                    Fp = Fp + mu * fn * ut / np.sqrt(ut @ ut + vr**2)
                 for piece, w, sgn in ((p, wp, 1.0), (q, wq, -1.0)):
                     if piece["par"] is None:
                         F[piece["own"]] += sgn * Fp
@@ -719,6 +723,37 @@ def test_dense_periodic_cell(tmp_path, plugin_so, special):
     assert np.abs(f.sum(axis=0)).max() <= 1e-12 * np.abs(f).max() * len(f)
 
 
+def test_forces_stay_right_through_rebuilds_and_sorting(tmp_path, plugin_so):
+    """The style caches bonded partners and a trimmed pair list per neighbour-list build: move
+    the atoms, rebuild and re-sort every step (and every 7 steps), then compare the forces of
+    the last step with the reference at the final positions. (No fix deform here: its remap at
+    the end of a step would move the atoms after the force call.)"""
+    rng = np.random.default_rng(41)
+    sysm = dense_system(rng, nfib=30)
+    dc = 2.5 * D
+    for every in (1, 7):
+        dyn = [f"atom_modify sort {every} 0.05", f"neigh_modify every {every} delay 0 check no",
+               "timestep 1e-5", f"fix bd all brownian 1.0 99 rng none gamma_t {_g(ZETA)}", "thermo 0"]
+        lm = Lmp(tmp_path, sysm, plugin_so, pair=pair_args(A=500.0, d_cut=dc, mu=0.3, extra="vreg 0.05"), d_cut=dc,
+                 dynamics=dyn, name=f"sort{every}")
+        lm.L.command("run 28 post no")
+        f = lm.forces()
+        X = lm.positions()
+        b = current_box(lm.L)[0]
+        nl = lm.L.extract_global("nlocal")
+        tag = lm.L.numpy.extract_atom("id")[:nl]
+        V = np.zeros((sysm.n, 3))
+        V[tag - 1] = lm.L.numpy.extract_atom("v")[:nl]
+        lm.close()
+        moved = np.abs(b.min_image(X - sysm.X)).max()
+        assert moved > 1e-3  # the atoms did move (pushed by the contact forces)
+        end = System(b, X, sysm.mol, sysm.bonds, V=V)
+        # fix brownian stores v = (its displacement)/dt before the force call: the velocities
+        # left after the run are the ones the last friction evaluation used
+        fr, _ = reference(end, A=500.0, d_cut=dc, mu=0.3, vreg=0.05)
+        assert_forces(f, fr)
+
+
 @pytest.mark.parametrize("ext", [0.0, 0.25, 1.0])
 def test_end_extension_keyword(tmp_path, plugin_so, ext):
     """ext E: end extensions of E bonds instead of 1/2 (the dense cell has many fibre ends)."""
@@ -930,6 +965,18 @@ def test_friction_regularisation_and_off(tmp_path, plugin_so):
     f = lm.forces()
     lm.close()
     assert f[:2, 0].sum() == pytest.approx(0.5 * fn / np.sqrt(2.0), rel=1e-12)
+    # zeta stabilisation: vreg_eff = max(vreg, 2 mu |F_N| g / zeta), g = sum of ((1-w)^2 + w^2)
+    # over both pieces (= 1 for two contacts at mid-segment)
+    vs = 2 * 0.5 * fn * 1.0 / ZETA
+    V2 = V.copy()
+    V2[2:, 0] = vs  # slide at exactly the stabilised scale
+    sys2 = chains(crossing_pair(0.4 * D, -0.4 * D, origin), box, V=V2)
+    lm = Lmp(tmp_path, sys2, plugin_so, pair=pair_args(mu=0.5, extra=f"vreg {vreg} zeta {_g(ZETA)}"), d_cut=2 * D, name="stab")
+    lm.run0()
+    f = lm.forces()
+    lm.close()
+    assert vs > vreg
+    assert f[:2, 0].sum() == pytest.approx(0.5 * fn / np.sqrt(2.0), rel=1e-12)
     # mu_f = 0: velocities ignored
     lm = Lmp(tmp_path, sysm, plugin_so, pair=pair_args(mu=0.0), d_cut=2 * D, name="off")
     lm.run0()
@@ -1020,7 +1067,7 @@ def chain_centroid(Xc, box):
     return (Xc[0] + np.concatenate([np.zeros((1, 3)), np.cumsum(e, axis=0)])).mean(axis=0)
 
 
-def run_shear_pair(tmp_path, so, theta_deg, A, chunk=50, max_steps=600_000, mu=0.0):
+def run_shear_pair(tmp_path, so, theta_deg, A, chunk=50, max_steps=600_000, mu=0.0, extra=""):
     d_cut = 2.5 * D
     sysm, xoff = shear_pair(theta_deg, d_cut=d_cut)
     dyn = [
@@ -1029,7 +1076,7 @@ def run_shear_pair(tmp_path, so, theta_deg, A, chunk=50, max_steps=600_000, mu=0
         f"fix df all deform 1 xy erate {_g(G_RATE)} remap x flip yes",
         "thermo 0",
     ]
-    lm = Lmp(tmp_path, sysm, so, pair=pair_args(A=A, d_cut=d_cut, mu=mu), d_cut=d_cut, skin=0.02,
+    lm = Lmp(tmp_path, sysm, so, pair=pair_args(A=A, d_cut=d_cut, mu=mu, extra=extra), d_cut=d_cut, skin=0.02,
              bonds="harmonic", angles=True, dynamics=dyn, name=f"dyn{theta_deg}_{int(A)}")
     L = lm.L
     frames, boxes = [lm.positions()], [current_box(L)[0]]
@@ -1131,15 +1178,19 @@ bond_coeff *
 neighbor {skin} bin
 neigh_modify every 1 delay 0 check yes
 thermo_style custom step pe
-run 0 post no
+# 1. the contact forces of the data file state (with bead velocities and the affine flow in
+#    the friction: fix deform sets h_rate for a run of nonzero length, here one step of 1e-10 s)
+fix df all deform 1 xy erate {G} remap x flip yes
+timestep 1e-10
+run 1 post no
 write_dump all custom {out}/static.dump id x y z fx fy fz modify sort id format float %.17g
+# 2. sheared overdamped dynamics through a box flip, then the contact forces of the end state
 bond_style harmonic
 bond_coeff 1 {kb} {l}
 angle_style cosine
 angle_coeff 1 {kbend}
 timestep {dt}
 fix bd all brownian 1.0 777 rng none gamma_t {zeta}
-fix df all deform 1 xy erate {G} remap x flip yes
 run {nsteps} post no
 bond_style zero
 bond_coeff *
@@ -1169,10 +1220,16 @@ def test_two_ranks_match_serial(tmp_path, plugin_so):
         pytest.skip("no mpirun/lmp next to the Python executable")
     rng = np.random.default_rng(99)
     sysm = mpi_cell(rng)
+    sysm.V = rng.normal(size=sysm.V.shape) * 0.05  # bead velocities for the friction
     data = tmp_path / "cell.data"
     write_data(data, sysm, angles=True)
-    d_cut, skin = 2.5 * D, 0.02
-    fr, er, con = reference(sysm, A=1665.0, d_cut=d_cut, want_pairs=True)
+    # friction stabilised with zeta: without it, the explicit Coulomb friction of sticking
+    # contacts amplifies round-off (by ~mu F_N/(vreg zeta) per step) and the two rank layouts
+    # drift apart at the 1e-9 level within 300 steps (bounded chatter, not an error)
+    d_cut, skin, mu, vreg = 2.5 * D, 0.02, 0.3, 0.01
+    M = np.zeros((3, 3))
+    M[0, 1] = G_RATE  # xz = yz = 0: the affine gradient is simple shear
+    fr, er, con = reference(sysm, A=1665.0, d_cut=d_cut, mu=mu, vreg=vreg, M=M, zeta=ZETA, want_pairs=True)
     assert len(con) >= 16
     # bonds across the periodic boundary
     Xw, img = sysm.box.wrap(sysm.X)
@@ -1182,7 +1239,8 @@ def test_two_ranks_match_serial(tmp_path, plugin_so):
         out = tmp_path / f"np{np_}"
         out.mkdir()
         text = MPI_INPUT.format(comm=_g(comm_cutoff(d_cut, skin) * 1.0001), data=data, so=plugin_so,
-                                pair=pair_args(A=1665.0, mu=0.3, d_cut=d_cut), skin=_g(skin), out=out,
+                                pair=pair_args(A=1665.0, mu=mu, d_cut=d_cut, extra=f"vreg {vreg} zeta {_g(ZETA)}"),
+                                skin=_g(skin), out=out,
                                 kb=_g(K_BOND), l=_g(L_SEG), kbend=_g(K_BEND), dt=_g(DT), zeta=_g(ZETA),
                                 G=_g(G_RATE), nsteps=300)
         (out / "in.lmp").write_text(text)
@@ -1206,19 +1264,22 @@ def test_two_ranks_match_serial(tmp_path, plugin_so):
     mixed = sum(len({rank[b] for b in bb}) > 1 for bb in beads)
     split_bonds = sum(rank[a - 1] != rank[b - 1] for a, b in sysm.bonds)
     assert mixed >= 2 and split_bonds >= 4
-    # static: serial LAMMPS against the reference, two ranks against serial
+    # 1. same state: serial LAMMPS against the reference, two ranks against serial (normal
+    #    forces and friction with bead velocities and the affine flow)
     f1 = s1[:, 4:7]
     assert_forces(f1, fr)
     scale = np.abs(f1).max()
-    assert np.abs(s2[:, 4:7] - f1).max() <= 1e-10 * scale
-    # after 300 steps of sheared dynamics with friction: same positions and contact forces
+    err_static = np.abs(s2[:, 4:7] - f1).max() / scale
+    assert err_static <= 1e-10
+    # 2. after 300 sheared steps through the flip: the same trajectory and contact forces
     assert np.array_equal(d1[:, 0], d2[:, 0])
-    assert np.abs(d2[:, 1:4] - d1[:, 1:4]).max() <= 1e-10
+    assert np.abs(d2[:, 1:4] - d1[:, 1:4]).max() <= 1e-12
     scale = np.abs(d1[:, 7:10]).max()
     assert scale > 0
-    assert np.abs(d2[:, 7:10] - d1[:, 7:10]).max() <= 1e-10 * scale
-    print(f"2 ranks vs serial: static {np.abs(s2[:, 4:7] - f1).max() / np.abs(f1).max():.1e}, "
-          f"after 300 steps {np.abs(d2[:, 7:10] - d1[:, 7:10]).max() / scale:.1e} (relative to max force)")
+    err_dyn = np.abs(d2[:, 7:10] - d1[:, 7:10]).max() / scale
+    assert err_dyn <= 1e-10
+    print(f"2 ranks vs serial (relative to the largest force): same state {err_static:.1e}, "
+          f"after 300 steps {err_dyn:.1e}")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1289,10 +1350,13 @@ def test_error_inconsistent_flags(tmp_path, plugin_so):
     assert msg is not None and "inconsistent" in msg, msg
 
 
+@pytest.mark.parametrize("stab", ["", f"zeta {_g(ZETA)}"])
 @pytest.mark.parametrize("theta", [0, 57])
-def test_sheared_fibres_with_friction(tmp_path, plugin_so, theta):
-    """The same with Coulomb friction mu_f = 0.3: still no interpenetration, and they pass."""
-    r = run_shear_pair(tmp_path, plugin_so, theta, 250.0, mu=0.3)
-    print(f"theta {theta:2d} deg A 250 mu_f 0.3: min d/D = {r['dmin'] / D:.3f} after {r['steps']} steps")
+def test_sheared_fibres_with_friction(tmp_path, plugin_so, theta, stab):
+    """The same with Coulomb friction mu_f = 0.3 (default vreg, or stabilised with zeta):
+    still no interpenetration, and they pass."""
+    r = run_shear_pair(tmp_path, plugin_so, theta, 250.0, mu=0.3, extra=stab)
+    print(f"theta {theta:2d} deg A 250 mu_f 0.3 {stab or 'vreg default'}: min d/D = {r['dmin'] / D:.3f} "
+          f"after {r['steps']} steps")
     assert r["passed"], r
     assert 0.8 * D <= r["dmin"] < 2.5 * D, r
