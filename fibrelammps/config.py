@@ -91,6 +91,7 @@ SCHEMA: dict[str, Field] = {
     "cell.size": Field("vector", "auto", "periodic cell edge lengths Lx, Ly, Lz, or 'auto'"),
     "cell.aspect": Field("ratios", "auto", "couette: edge ratios [ax, ay, az] of the cell (volume from the fraction), or 'auto' (Lx = 1.2 fibre lengths, Ly = Lz)"),
     # contacts
+    "contact.style": Field("choice", "segment", "'segment' (plugin pair fibre/contact: shortest distance between rod segments) or 'bead' (pair_style buck between bead centres: a reference for fine-bead scenes with bead spacing <= D; leaky at l = 5 D)", choices=("segment", "bead")),
     "contact.A": Field("quantity", "500 uN", "excluded-volume force constant A of F = A exp(-B(2d/D - 2)) (a force; the paper's 250-1665 read as uN)", dim="uN", nonnegative=True),
     "contact.B": Field("float", 2.0, "excluded-volume decay constant B", lo=0.0, hi=100.0),
     "contact.friction": Field("float", 0.0, "Coulomb friction coefficient mu_f between fibres (eq. 15; the paper gives no value)", nonnegative=True, hi=10.0),

@@ -81,6 +81,13 @@ class Couette(Scene):
         l_max = 1.1 * model.segment_length  # bonds stretch well under 10 %
         return {"A": A, "B": B, "D": D, "mu": v["contact.friction"], "d_cut": d_cut, "l_max": l_max}
 
+    @staticmethod
+    def buck_coefficients(A: float, B: float, D: float) -> tuple[float, float]:
+        """pair_style buck E = A_b exp(-r/rho) reproducing F = A exp(-B(2r/D - 2)) between bead
+        centres: rho = D/(2B), A_b = A rho e^(2B) (C = 0)."""
+        rho = D / (2.0 * B)
+        return A * rho * math.exp(2.0 * B), rho
+
     def timestep_limits(self, cfg, model) -> dict:
         c = self.contact_parameters(cfg, model)
         # stiffness of the contact law at d = 0.9 D; relative mobility of two bead ends 2/zeta
@@ -90,7 +97,17 @@ class Couette(Scene):
     def context(self, cfg, model) -> dict:
         c = self.contact_parameters(cfg, model)
         skin = 0.5 * model.segment_length
+        style = cfg.values["contact.style"]
+        if style == "bead":
+            a_b, rho = self.buck_coefficients(c["A"], c["B"], c["D"])
+            return {
+                "contact_style": "bead",
+                "buck": {"A": f"{a_b:.12g}", "rho": f"{rho:.12g}", "cut": f"{c['d_cut']:.10g}"},
+                "skin": f"{skin:.10g}",
+                "comm_cutoff": f"{max(2.5 * model.segment_length, c['d_cut'] + skin):.10g}",
+            }
         return {
+            "contact_style": "segment",
             "contact": {k: f"{val:.10g}" for k, val in c.items()},
             "skin": f"{skin:.10g}",
             # the partner bead of every ghost segment owner must be present (plugin README)
@@ -98,7 +115,7 @@ class Couette(Scene):
         }
 
     def plugins(self, cfg) -> list:
-        return ["pair_fibre_contact"]
+        return ["pair_fibre_contact"] if cfg.values["contact.style"] == "segment" else []
 
     def build(self, cfg, model, rng):
         v = cfg.values

@@ -48,3 +48,37 @@ def test_generated_cell(orientation, angle, wf):
         assert a[0, 0] > 0.6
     if orientation == "planar":
         assert a[1, 1] < 0.1
+
+
+def test_bead_contact_reference_is_the_exponential_law(tmp_path):
+    """contact.style = 'bead': LAMMPS' buck with our coefficients gives F = A exp(-B(2r/D - 2))."""
+    from fibrelammps._lammps import new_lammps
+    from fibrelammps.scenes.couette import Couette
+
+    A, B, D = 500.0, 2.0, 0.019
+    a_b, rho = Couette.buck_coefficients(A, B, D)
+    lmp = new_lammps()
+    try:
+        lmp.commands_string(f"""
+units lj
+atom_style atomic
+region b block 0 1 0 1 0 1
+create_box 1 b
+mass 1 1.0
+create_atoms 1 single 0.3 0.5 0.5
+create_atoms 1 single 0.3 0.5 0.5
+pair_style buck 0.1
+pair_coeff * * {a_b!r} {rho!r} 0.0
+""")
+        for r in (0.8 * D, D, 1.5 * D, 2.5 * D):
+            lmp.command(f"set atom 2 x {0.3 + r!r}")
+            lmp.command("run 0")
+            f = lmp.numpy.extract_atom("f")
+            assert abs(f[1, 0]) == pytest.approx(A * math.exp(-B * (2 * r / D - 2)), rel=1e-10)
+    finally:
+        lmp.close()
+    cfg = make_cfg("couette", fibres__count=30, fibres__length="0.8 mm", contact__style="bead")
+    from fibrelammps.engine import Simulation
+
+    text = Simulation(cfg, run_dir=tmp_path / "x", progress=False).render_input()
+    assert "pair_style      buck" in text and "fibre/contact" not in text
