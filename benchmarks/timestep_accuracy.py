@@ -43,7 +43,7 @@ def material_line(dt, tmp):
     G, phi0 = 16.65, 90.0
     sim, t, ang, wall = _run({"fibres.length": "1 mm", "hydro.rotational_friction": False,
                               "run.timestep": f"{dt} s", "run.duration": "0.6 s",
-                              "run.output_interval": "0.01 s"}, tmp / f"ml-{dt}")
+                              "run.output_interval": "0.01 s"}, tmp / f"ml-{dt}-{time.time_ns()}")
     exact = np.arctan2(1.0, 1.0 / math.tan(math.radians(phi0)) + G * t)
     err = float(np.max(np.abs(np.mod(ang, math.pi) - exact)))
     return sim, wall, err
@@ -65,6 +65,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="fewer rows")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="fl-bench-"))
+    material_line(2.5e-5, tmp / "warmup")  # first run pays imports and plugin loading
     print("## Material line (no rotational friction), 1 mm fibre, 0.6 s at G = 16.65 1/s\n")
     print("Analytic: cot(phi) = cot(phi0) + G t. The bending stability limit here is 5.0e-5 s.\n")
     print("| run.timestep (s) | G*dt | steps | wall (s) | wall / (dt = 2.5e-5) | max angle error (rad) |")
