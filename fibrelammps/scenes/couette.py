@@ -79,7 +79,10 @@ class Couette(Scene):
         # F/A = exp(-B(2d/D - 2)) falls to contact.cutoff at d_cut
         d_cut = D * (1.0 + math.log(1.0 / v["contact.cutoff"]) / (2.0 * B))
         l_max = 1.1 * model.segment_length  # bonds stretch well under 10 %
-        return {"A": A, "B": B, "D": D, "mu": v["contact.friction"], "d_cut": d_cut, "l_max": l_max}
+        # end extensions so that the capsule (hemispherical caps of radius D/2) is N l long:
+        # the tips of a freshly broken fibre then just touch (d = D) instead of overlapping
+        ext = 0.5 - D / (2.0 * model.segment_length)
+        return {"A": A, "B": B, "D": D, "mu": v["contact.friction"], "d_cut": d_cut, "l_max": l_max, "ext": ext}
 
     @staticmethod
     def buck_coefficients(A: float, B: float, D: float) -> tuple[float, float]:
