@@ -45,3 +45,22 @@ def test_python_rotational_friction_refuses_mpi_with_a_clear_error(tmp_path):
     r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert r.returncode == 2 and "hydro.rotational_friction_fix" in r.stderr and "Traceback" not in r.stderr
     assert list(tmp_path.iterdir()) == []  # nothing written
+
+
+def test_couette_with_breakage_breaks_the_same_joints_on_two_ranks(tmp_path):
+    """Contacts, plugin rotational friction and the breakage callback under MPI."""
+    def run(name, ranks):
+        cmd = [sys.executable, "-m", "fibrelammps.cli", "run", "couette", "--quiet", "--out", str(tmp_path / name),
+               "--set", "run.duration=0.03 s", "--set", "run.output_interval=0.01 s",
+               "--set", "breakage.model=critical", "--set", "breakage.critical_radius=300 um"]
+        if ranks > 1:
+            cmd = [str(MPIRUN if MPIRUN.exists() else shutil.which("mpirun")), "-np", str(ranks), *cmd]
+        r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600,
+                           env={**os.environ, "OMP_NUM_THREADS": "1"})
+        assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+        return (tmp_path / name / "breaks.csv").read_text().splitlines()
+
+    serial, mpi = run("s", 1), run("m", 2)
+    assert len(serial) > 2  # the packed cell has joints past 300 um at once
+    # same joints at the same check (radii agree to round-off)
+    assert [row.split(",")[:4] for row in serial] == [row.split(",")[:4] for row in mpi]
