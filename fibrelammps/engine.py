@@ -14,8 +14,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
 from . import __version__
 from . import templates as tpl
@@ -26,6 +24,7 @@ from .physics.hydro import RotationalFrictionForce
 from .plugins import load_commands
 from .rundir import RunDir, default_run_dir, now_iso, provenance, write_atomic, write_json
 from .scenes import SCENES
+from .scenes.base import Topology
 
 
 class SimulationUnstable(RuntimeError):
@@ -63,16 +62,6 @@ class RunState:
     breaks: list = field(default_factory=list)  # rows of breaks.csv
     last_joint_alpha: np.ndarray | None = None  # joint angles at the previous check, rad
     max_joint_change: float = 0.0  # largest change of a joint angle between two checks, rad
-
-
-def fibre_lengths(n_atoms: int, bonds: np.ndarray, segment_length: float) -> np.ndarray:
-    """Lengths (mm) of the connected bead chains: N beads -> N*l."""
-    if n_atoms == 0:
-        return np.zeros(0)
-    b = np.asarray(bonds).reshape(-1, 2)
-    g = coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n_atoms, n_atoms))
-    _, labels = connected_components(g, directed=False)
-    return np.bincount(labels) * segment_length
 
 
 def length_averages(lengths: np.ndarray) -> tuple[int, float, float]:
@@ -189,14 +178,10 @@ class Simulation:
         return text
 
     # --------------------------------------------------------------- callbacks
-    def _bond_friction(self) -> np.ndarray:
-        """Rotational friction per bond: N/(N-1) * c_r for a fibre of N beads."""
-        n = self.topology.n_atoms
-        b = self.state.bonds
-        g = coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n))
-        _, labels = connected_components(g, directed=False)
-        size = np.bincount(labels)[labels[b[:, 0]]] if len(b) else np.zeros(0)
-        return self.model.rotational.c_r * size / np.maximum(size - 1, 1)
+    def current_topology(self) -> Topology:
+        """The scene's beads with the bonds and angles that remain now (after breaks)."""
+        t = self.topology
+        return Topology(t.positions, t.molecule, self.state.bonds, self.state.angles, t.box, t.bead_mass)
 
     def _box(self) -> tuple:
         lo, hi, xy, yz, xz, _, _ = self.lmp.extract_box()
@@ -221,7 +206,8 @@ class Simulation:
         self.lmp = new_lammps(log=folder / "log.lammps", args=["-var", "driver", "1"] + self.lammps_args)
         self.lmp.commands_string(setup)
         if self.rotfric_kind == "python":
-            self._rotfric = RotationalFrictionForce(self.model.drag.zeta, self.state.bonds, self._bond_friction())
+            rotc = self.current_topology().bond_rotational_friction(self.model.rotational.c_r)
+            self._rotfric = RotationalFrictionForce(self.model.drag.zeta, self.state.bonds, rotc[self.state.bonds[:, 0]])
             self.lmp.set_fix_external_callback("rotfric", self._rotfric_callback, None)
 
     def _check(self, t: float, x: np.ndarray | None = None) -> float:
@@ -253,7 +239,7 @@ class Simulation:
         return strain
 
     def _record(self, t: float) -> dict:
-        n, ln, lw = length_averages(fibre_lengths(self.topology.n_atoms, self.state.bonds, self.model.segment_length))
+        n, ln, lw = length_averages(self.current_topology().fragment_lengths(self.model.segment_length))
         row = {"time_s": t, "n_fibres": n, "Ln_mm": ln, "Lw_mm": lw}
         self.state.records.append(row)
         return row
@@ -407,10 +393,7 @@ class Simulation:
 
     def _refresh_properties(self) -> None:
         """Per-bead seg flags, rotational friction and fragment ids after a topology change."""
-        topo = self.topology
-        from .scenes.base import Topology
-
-        now = Topology(topo.positions, topo.molecule, self.state.bonds, self.state.angles, topo.box, topo.bead_mass)
+        now = self.current_topology()
         seg = now.segment_flags()
         c_r = self.model.rotational.c_r if self.model.rotational else 0.0
         rotc = now.bond_rotational_friction(c_r)
@@ -445,8 +428,7 @@ class Simulation:
             "mpi_ranks": self.rundir.size,
             "max_bond_strain": self.state.max_bond_strain,
             "n_breaks": len(self.state.breaks),
-            "n_fibres_final": int(length_averages(fibre_lengths(self.topology.n_atoms, self.state.bonds,
-                                                                m.segment_length))[0]),
+            "n_fibres_final": len(self.current_topology().fragment_lengths(m.segment_length)),
             "breakage_check_every_steps": m.breakage_every if m.breakage.active else None,
             "breakage_max_joint_angle_change_per_check_rad": self.state.max_joint_change,
             "timestep_limits_s": m.timestep.limits,

@@ -68,24 +68,23 @@ class Topology:
             info=dict(info or {}),
         )
 
-    def fragment_sizes(self) -> np.ndarray:
-        """Beads in the bonded chain of each bead (from the bond graph)."""
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
+    def fragment_labels(self) -> np.ndarray:
+        """0-based label of the bonded chain (fragment) of every bead."""
+        return chain_labels(self.n_atoms, self.bonds)
 
-        n, b = self.n_atoms, self.bonds
-        g = coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n))
-        _, labels = connected_components(g, directed=False)
+    def fragment_sizes(self) -> np.ndarray:
+        """Beads in the bonded chain of each bead."""
+        labels = self.fragment_labels()
         return np.bincount(labels)[labels]
+
+    def fragment_lengths(self, segment_length: float) -> np.ndarray:
+        """Length (mm) of every fragment: N beads -> N*l."""
+        return np.bincount(self.fragment_labels()) * segment_length
 
     def fragment_ids(self) -> np.ndarray:
         """1-based fragment id of every bead, numbered in the order of their first bead."""
-        from scipy.sparse import coo_matrix
-        from scipy.sparse.csgraph import connected_components
-
-        n, b = self.n_atoms, self.bonds
-        g = coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n, n))
-        _, labels = connected_components(g, directed=False)
+        labels = self.fragment_labels()
+        n = self.n_atoms
         first = np.full(labels.max() + 1, n)
         np.minimum.at(first, labels, np.arange(n))
         rank = np.empty_like(first)
@@ -115,6 +114,16 @@ class Topology:
         """Positions wrapped into the box and their integer image flags."""
         img = np.floor(self.positions / self.box).astype(np.int64)
         return self.positions - img * self.box, img
+
+
+def chain_labels(n_atoms: int, bonds: np.ndarray) -> np.ndarray:
+    """Connected components of the bond graph: a 0-based label per bead."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    b = np.asarray(bonds).reshape(-1, 2)
+    g = coo_matrix((np.ones(len(b)), (b[:, 0], b[:, 1])), shape=(n_atoms, n_atoms))
+    return connected_components(g, directed=False)[1]
 
 
 class Scene:
