@@ -105,6 +105,7 @@ SCHEMA: dict[str, Field] = {
     "numerics.safety": Field("float", 0.5, "time step as a fraction of the smallest stability limit", lo=0.0, hi=1.0),
     "numerics.max_bond_strain": Field("float", 0.01, "target bond strain at the estimated peak tension (sets bond stiffness)", lo=0.0, hi=0.2),
     "numerics.max_strain_per_step": Field("float", 1.0e-3, "accuracy limit on G*dt", lo=0.0, hi=0.1),
+    "numerics.neighbor_skin": Field("quantity", "auto", "neighbour-list skin, or 'auto' (one segment length; half of one in the couette scene). Speed only: lists are rebuilt whenever an atom moves half the skin", dim="mm", positive=True, auto=True, physics=False),
 }
 
 SECTIONS = sorted({k.split(".")[0] for k in SCHEMA if "." in k})

@@ -150,8 +150,8 @@ class Simulation:
             "bond_coeff": m.bonds.lammps_coeff(),
             "angle_style": angle_style,
             "angle_coeff": angle_coeff,
-            "skin": f"{l:.10g}",
-            "comm_cutoff": f"{2.5 * l:.10g}",
+            "skin": f"{m.neighbor_skin(l):.10g}",
+            "comm_cutoff": f"{1.5 * l + m.neighbor_skin(l):.10g}",
             "phases": [{"rate": f"{ph['rate']:.12g}", "steps": ph["steps"]} for ph in m.phases()],
             "seed": m.seed % 900000000 + 1,
             "zeta": f"{m.drag.zeta:.12g}",
@@ -368,7 +368,9 @@ class Simulation:
         keep[cut] = False
         st.bonds = st.bonds[keep]
         st.strengths = st.strengths[keep]
-        st.last_joint_alpha = alpha[keep]
+        # joints next to a cut lose a bead angle, so their angle changes by definition: measure
+        # the next change from the angles of the new bond set
+        st.last_joint_alpha = joint_angles(x, st.bonds, self._box())
         self._delete_bonds(pairs)
         return len(cut)
 

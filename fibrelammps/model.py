@@ -48,6 +48,11 @@ class Model:
     seed: int
     extras: dict = field(default_factory=dict)
 
+    def neighbor_skin(self, auto: float) -> float:
+        """Neighbour-list skin in mm: the user's ``numerics.neighbor_skin``, else ``auto``."""
+        skin = self.extras.get("neighbor_skin")
+        return auto if skin is None else skin
+
     @property
     def dt(self) -> float:
         return self.timestep.dt
@@ -174,7 +179,8 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
         output_interval=to_model(v["run.output_interval"]),
         seed=int(v["run.seed"]),
         extras={"ramp_time": to_model(v["flow.ramp_time"]), "ramp_steps": int(v["flow.ramp_steps"]),
-                "check_tolerance": v["breakage.check_tolerance"]},
+                "check_tolerance": v["breakage.check_tolerance"],
+                "neighbor_skin": None if v["numerics.neighbor_skin"] == "auto" else to_model(v["numerics.neighbor_skin"])},
     )
 
 

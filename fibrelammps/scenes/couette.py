@@ -99,7 +99,7 @@ class Couette(Scene):
 
     def context(self, cfg, model) -> dict:
         c = self.contact_parameters(cfg, model)
-        skin = 0.5 * model.segment_length
+        skin = model.neighbor_skin(0.5 * model.segment_length)
         style = cfg.values["contact.style"]
         if style == "bead":
             a_b, rho = self.buck_coefficients(c["A"], c["B"], c["D"])

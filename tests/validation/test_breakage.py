@@ -88,6 +88,9 @@ def test_critical_breaks_exactly_past_the_radius_and_conserves_length(tmp_path):
     assert summary["n_breaks"] == 10
     frag = read_dump(out / "traj.lammpsdump").columns["i_frag"]
     assert len(np.unique(frag[0])) == 10 and len(np.unique(frag[-1])) == 20
+    # the reported largest joint-angle change between checks is the loading's, a small part of
+    # the threshold l/R_c; not the jump of the other joint, whose bead angle a cut removes
+    assert summary["breakage_max_joint_angle_change_per_check_rad"] < 0.1 * L_SEG / Rc
 
 
 def test_a_joint_short_of_the_radius_does_not_break(tmp_path):
