@@ -292,6 +292,50 @@ def report(studies: dict, work: Path, out: Path) -> int:
             fig.savefig(out / "fig14_15_probabilistic" / "fig14_15.png", dpi=110)
             plt.close(fig)
 
+    # --- how close the joints come to breaking: joint-radius census from the dumps
+    census_runs = [(lab, txt) for lab, txt in (("rc200_A500", "no ramp, R_c 200 µm"), ("ramp_rc200_A500", "ramp, R_c 200 µm"),
+                                              ("ramp_prob_m15_A500", "ramp, probabilistic")) if lab in pts]
+    if census_runs:
+        from fibrelammps.analysis import JointCurvature
+
+        rows, res = [], {}
+        for lab, _ in census_runs:
+            r = JointCurvature.from_run(work / lab, thresholds_um=(200.0, 250.0, 300.0)).run().results
+            res[lab] = r
+            for i, t in enumerate(r.times):
+                rows.append({"point": lab, "time_s": t, "n_joints": r.n_joints[i], "min_radius_um": r.min_radius_um[i],
+                             "joints_R_lt_200um": r.count_below[i, 0], "joints_R_lt_250um": r.count_below[i, 1],
+                             "joints_R_lt_300um": r.count_below[i, 2]})
+        (out / "joint_census").mkdir(parents=True, exist_ok=True)
+        cen = pd.DataFrame(rows)
+        cen.to_csv(out / "joint_census" / "joint_census.csv", index=False, float_format="%.5g")
+        md.append("## Joint census: how close the joints come to breaking (from the dumps)\n")
+        for lab, txt in census_runs:
+            c = cen[cen.point == lab]
+            later = c[c.time_s >= 0.5]
+            md.append(f"- {lab} ({txt}): joints with R < 300 um: {int(c.joints_R_lt_300um.iloc[0])} of {int(c.n_joints.iloc[0])} at t = 0, "
+                      f"from 0.5 s on {int((later.joints_R_lt_300um > 0).sum())} of {len(later)} frames have any "
+                      f"(at most {int(later.joints_R_lt_300um.max())}); median of the frame's smallest radius "
+                      f"from 0.5 s on: {later.min_radius_um.median():.0f} um")
+        md.append("")
+        if plt:
+            fig, axs = plt.subplots(1, 2, figsize=(11, 4))
+            for lab, txt in census_runs:
+                r = res[lab]
+                axs[0].plot(r.times, r.count_below[:, 2], label=txt)
+                axs[1].plot(r.times, r.min_radius_um, label=txt)
+            axs[0].set_ylabel("joints with R < 300 µm [-]")
+            axs[1].set_ylabel("smallest joint radius in the frame [µm]")
+            axs[1].set_yscale("log")
+            for ax in axs:
+                ax.set_xlabel("time t [s]")
+                ax.grid(alpha=0.3)
+                ax.legend(fontsize=8)
+            fig.suptitle("Joint curvature census (frames every 0.1 s)")
+            fig.tight_layout()
+            fig.savefig(out / "joint_census" / "joint_census.png", dpi=110)
+            plt.close(fig)
+
     # --- speed against error: the study's numerics against strict ones, and a second seed
     chk = {k: pts.get(f"check_{k}_rc300_A500") for k in ("fast", "strict", "seed2")}
     if chk["fast"] and chk["strict"]:

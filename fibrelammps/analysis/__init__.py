@@ -1,9 +1,10 @@
 """Analysis of run directories: MDAnalysis universes, fibre orientation, length tables."""
 
+from .curvature import JointCurvature
 from .dump import Dump, read_dump
 from .universe import FibreOrientation, open_run
 
-__all__ = ["Dump", "FibreOrientation", "open_run", "read_dump", "read_lengths"]
+__all__ = ["Dump", "FibreOrientation", "JointCurvature", "open_run", "read_dump", "read_lengths"]
 
 
 def read_lengths(path):

@@ -1,0 +1,94 @@
+"""Joint curvature over a run: how close the fibres come to breaking, frame by frame."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from MDAnalysis.analysis.base import AnalysisBase
+
+from ..physics.breakage import joint_angles
+
+_NO_WRAP = (1e12, 1e12, 1e12, 0.0, 0.0, 0.0)  # positions are unwrapped: no minimum image
+
+
+class JointCurvature(AnalysisBase):
+    """Radius of curvature R = l/alpha at every joint in every frame (the breakage measure).
+
+    Joints are bonds between consecutive bead ids of one fragment; a joint's bend alpha is
+    the mean of the bead angles on its two sides (:func:`fibrelammps.physics.breakage.joint_angles`).
+
+    Parameters
+    ----------
+    universe : MDAnalysis.Universe
+        From :func:`fibrelammps.analysis.open_run` (unwrapped positions, mm).
+    fragments : (n_frames, n_atoms) array
+        Fragment id of every atom by atom id order in every frame (the dump's ``i_frag``);
+        ``None``: the molecules (a run without breakage).
+    segment_length : float
+        l, mm.
+    thresholds_um : sequence of float
+        Radii (um) below which joints are counted.
+    edges_um : sequence of float
+        Histogram edges of the joint radii (um).
+
+    Results (``self.results``)
+    --------------------------
+    times : (nf,) s
+    min_radius_um : (nf,) smallest joint radius in the frame, um
+    count_below : (nf, n_thresholds) number of joints with R below each threshold
+    histogram : (nf, n_edges - 1) joint-radius histogram per frame
+    n_joints : (nf,) joints in the frame
+    """
+
+    def __init__(self, universe, fragments=None, segment_length: float = 0.1,
+                 thresholds_um=(200.0, 250.0, 300.0), edges_um=np.arange(100.0, 1050.0, 50.0), verbose=False, **kw):
+        super().__init__(universe.trajectory, verbose=verbose, **kw)
+        self.u = universe
+        self._order = np.argsort(universe.atoms.ids)
+        mol = universe.atoms.resids[self._order]
+        self._frag = np.asarray(fragments) if fragments is not None else None
+        self._mol = mol
+        self.l = float(segment_length)
+        self.thresholds = np.asarray(thresholds_um, float)
+        self.edges = np.asarray(edges_um, float)
+
+    @classmethod
+    def from_run(cls, path, **kw) -> "JointCurvature":
+        """From a run directory: its Universe, its dump's fragment ids and its segment length."""
+        from ..config import resolve
+        from ..units import to_model
+        from .dump import read_dump
+        from .universe import open_run
+
+        path = Path(path)
+        dump = read_dump(path / "traj.lammpsdump")
+        frag = dump.columns.get("i_frag")
+        order = np.argsort(dump.ids)
+        frag = None if frag is None else frag[:, order]
+        l = kw.pop("segment_length", None) or to_model(resolve(file=path / "config.toml").values["fibres.segment_length"])
+        return cls(open_run(path), fragments=frag, segment_length=l, **kw)
+
+    def _prepare(self):
+        nf, nt, nh = self.n_frames, len(self.thresholds), len(self.edges) - 1
+        self.results.times = np.zeros(nf)
+        self.results.min_radius_um = np.full(nf, np.inf)
+        self.results.count_below = np.zeros((nf, nt), int)
+        self.results.histogram = np.zeros((nf, nh), int)
+        self.results.n_joints = np.zeros(nf, int)
+
+    def _single_frame(self):
+        i = self._frame_index
+        x = self.u.atoms.positions.astype(np.float64)[self._order]
+        label = self._mol if self._frag is None else self._frag[self._ts.frame]
+        k = np.nonzero(label[:-1] == label[1:])[0]
+        bonds = np.column_stack([k, k + 1])
+        self.results.times[i] = self._ts.time
+        self.results.n_joints[i] = len(bonds)
+        if not len(bonds):
+            return
+        alpha = joint_angles(x, bonds, _NO_WRAP)
+        r_um = 1e3 * self.l / np.maximum(alpha, 1e-300)
+        self.results.min_radius_um[i] = r_um.min()
+        self.results.count_below[i] = (r_um[:, None] < self.thresholds[None, :]).sum(axis=0)
+        self.results.histogram[i] = np.histogram(r_um, self.edges)[0]
