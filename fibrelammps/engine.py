@@ -318,11 +318,14 @@ class Simulation:
                 self.lmp.command(f"run {n} start {ph['start']} stop {ph['stop']} pre {pre} post no")
             except Exception as exc:  # LAMMPS' own error: lost or stretched-apart atoms
                 t_fail = (self.state.step + n) * m.dt
-                raise SimulationUnstable(
-                    f"LAMMPS stopped before t = {t_fail:.6g} s ({str(exc).splitlines()[0]}); the run went "
-                    f"unstable: reduce run.timestep (stability limit "
-                    f"{self.model.timestep.stability_limit:.3g} s) or numerics.safety"
-                ) from None
+                first = str(exc).splitlines()[0]
+                if "l_max" in first:  # the contact style's bond-length guard: too soft bonds
+                    advice = ("contacts stretched a bond past 1.1 segment lengths: lower numerics.max_bond_strain "
+                              f"(now {self.cfg.values['numerics.max_bond_strain']:g}; stiffer bonds) or contact.A")
+                else:
+                    advice = (f"the run went unstable: reduce run.timestep (stability limit "
+                              f"{self.model.timestep.stability_limit:.3g} s) or numerics.safety")
+                raise SimulationUnstable(f"LAMMPS stopped before t = {t_fail:.6g} s ({first}); {advice}") from None
             self.state.step += n
             t = self.state.step * m.dt
             x = self._positions_by_tag()

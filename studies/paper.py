@@ -40,7 +40,9 @@ def _grid() -> dict:
 # (the loop test's mean, 204.6 um, as in Fig. 11)
 STUDIES: dict[str, dict[str, dict[str, str]]] = {
     "fig07_08_grid": _grid(),
-    "fig06_empirical_A": {"rc200_A1665": {"breakage.critical_radius": "200 um", "contact.A": "1665 uN"}},
+    # at A = 1665 uN contacts stretch 7 %-target bonds past 10 % (l_max): stiffer bonds here
+    "fig06_empirical_A": {"rc200_A1665": {"breakage.critical_radius": "200 um", "contact.A": "1665 uN",
+                                          "numerics.max_bond_strain": "0.03"}},
     "fig10_11_relaxation": {f"ramp_rc{rc}_A500": {**RAMP, "breakage.critical_radius": f"{rc} um"} for rc in (200, 250, 300)},
     "fig14_15_probabilistic": {
         "ramp_prob_m15_A500": {**RAMP, "breakage.model": "probabilistic", "breakage.min_radius": "119 um",
