@@ -86,6 +86,7 @@ SCHEMA: dict[str, Field] = {
     "breakage.min_radius": Field("quantity", "119 um", "'probabilistic': radius below which every joint breaks (loop test minimum)", dim="mm", positive=True),
     "breakage.max_radius": Field("quantity", "371 um", "'probabilistic': radius above which no joint breaks (loop test maximum)", dim="mm", positive=True),
     "breakage.m": Field("float", 15.0, "'probabilistic': shape m of eq. 17", lo=-1e3, hi=1e3),
+    "breakage.start_time": Field("quantity", "0 s", "joints are checked from this time on: the packed cell relaxes at rest first (set with flow.ramp_time, whose first level is rest; paper sec. 5)", dim="s", nonnegative=True),
     "breakage.check_tolerance": Field("float", 0.02, "largest change of a joint angle between checks, as a fraction of the smallest threshold angle (sets the check interval)", lo=0.0, hi=1.0, physics=False),
     # cell
     "cell.size": Field("vector", "auto", "periodic cell edge lengths Lx, Ly, Lz, or 'auto'"),

@@ -330,7 +330,7 @@ class Simulation:
             t = self.state.step * m.dt
             x = self._positions_by_tag()
             self.state.max_bond_strain = max(self.state.max_bond_strain, self._check(t, x))
-            if m.breakage.active and self.state.step % m.breakage_every == 0:
+            if m.breakage.active and self.state.step % m.breakage_every == 0 and t >= m.extras["breakage_start"] - 1e-12:
                 if self._break_joints(t, breaks_fh, x):
                     self._phase_fresh = True  # LAMMPS drops the deleted bonds at its next set-up
             if self.state.step % every == 0:

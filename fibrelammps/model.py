@@ -180,6 +180,7 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
         seed=int(v["run.seed"]),
         extras={"ramp_time": to_model(v["flow.ramp_time"]), "ramp_steps": int(v["flow.ramp_steps"]),
                 "check_tolerance": v["breakage.check_tolerance"],
+                "breakage_start": to_model(v["breakage.start_time"]),
                 "neighbor_skin": None if v["numerics.neighbor_skin"] == "auto" else to_model(v["numerics.neighbor_skin"])},
     )
 

@@ -43,7 +43,12 @@ STUDIES: dict[str, dict[str, dict[str, str]]] = {
     # at A = 1665 uN contacts stretch 7 %-target bonds past 10 % (l_max): stiffer bonds here
     "fig06_empirical_A": {"rc200_A1665": {"breakage.critical_radius": "200 um", "contact.A": "1665 uN",
                                           "numerics.max_bond_strain": "0.03"}},
-    "fig10_11_relaxation": {f"ramp_rc{rc}_A500": {**RAMP, "breakage.critical_radius": f"{rc} um"} for rc in (200, 250, 300)},
+    "fig10_11_relaxation": {
+        **{f"ramp_rc{rc}_A500": {**RAMP, "breakage.critical_radius": f"{rc} um"} for rc in (200, 250, 300)},
+        # the ramp's first level is rest (0.1 s): let the packed joints relax there before they
+        # are checked, the paper's aim for the ramp
+        "ramp_rest_rc300_A500": {**RAMP, "breakage.critical_radius": "300 um", "breakage.start_time": "0.1 s"},
+    },
     "fig14_15_probabilistic": {
         "ramp_prob_m15_A500": {**RAMP, "breakage.model": "probabilistic", "breakage.min_radius": "119 um",
                                "breakage.max_radius": "371 um", "breakage.m": "15", "run.duration": "20 s"},

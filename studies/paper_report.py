@@ -210,6 +210,11 @@ def report(studies: dict, work: Path, out: Path) -> int:
                     rows.append({"critical_radius_um": rc, "case": lab, "breaks_first_1s": breaks_before(p, 1.0),
                                  "Ln_1s_mm": at(p["lengths"], 1, "Ln_mm"), "Ln_5s_mm": at(p["lengths"], 5, "Ln_mm"),
                                  "Lw_5s_mm": at(p["lengths"], 5, "Lw_mm")})
+        rest = pts.get("ramp_rest_rc300_A500")
+        if rest:
+            rows.append({"critical_radius_um": 300, "case": "ramp, joints checked from 0.1 s (after the rest level)",
+                         "breaks_first_1s": breaks_before(rest, 1.0), "Ln_1s_mm": at(rest["lengths"], 1, "Ln_mm"),
+                         "Ln_5s_mm": at(rest["lengths"], 5, "Ln_mm"), "Lw_5s_mm": at(rest["lengths"], 5, "Lw_mm")})
         tab = pd.DataFrame(rows)
         tab.to_csv(out / "fig10_11_relaxation" / "early_burst.csv", index=False, float_format="%.4g")
         md.append(md_table(tab) + "\n")
@@ -218,9 +223,15 @@ def report(studies: dict, work: Path, out: Path) -> int:
                 a, b = breaks_before(ramp[rc], 1.0), breaks_before(g(rc, 500), 1.0)
                 md.append(f"- R_c = {rc} um: breaks in the first 1 s {a} with the ramp vs {b} without; "
                           f"relaxation removes the early burst: {'yes' if a < b else 'NO'}")
+        if rest and g(300, 500):
+            a, b = breaks_before(rest, 1.0), breaks_before(g(300, 500), 1.0)
+            md.append(f"- R_c = 300 um, relaxed at rest before checks: breaks in the first 1 s {a} vs {b} without ramp; "
+                      f"early burst removed: {'yes' if a < b else 'NO'}")
         md.append("")
         if plt:
             fig, axs = plt.subplots(1, 2, figsize=(11, 4))
+            if rest:
+                _curve(axs[0], rest, "Ln_mm", color="C2", ls="--", label="$R_c$ = 300 µm, ramp, checks from 0.1 s")
             for rc, c in zip(rcs, ("C0", "C1", "C2")):
                 if ramp[rc]:
                     _curve(axs[0], ramp[rc], "Ln_mm", color=c, label=f"$R_c$ = {rc} µm, ramp")

@@ -93,6 +93,21 @@ def test_critical_breaks_exactly_past_the_radius_and_conserves_length(tmp_path):
     assert summary["breakage_max_joint_angle_change_per_check_rad"] < 0.1 * L_SEG / Rc
 
 
+def test_no_break_before_the_start_time(tmp_path):
+    """breakage.start_time: a joint past R_c at t = 0.3 s is cut at the first check from 0.4 s."""
+    Rc = 0.25
+    EI = 1e9 * math.pi * 0.019**4 / 64
+    alpha_c = 2 * L_SEG / Rc
+    F_c = 2 * (EI / L_SEG) * alpha_c / (L_SEG * math.cos(alpha_c / 2))
+    sim, out, summary = _three_point(tmp_path, 4, F_c / 0.3, "critical", {"breakage__critical_radius": f"{Rc * 1e3} um",
+                                                                         "breakage__start_time": "0.4 s"})
+    breaks = pd.read_csv(out / "breaks.csv")
+    every = sim.model.breakage_every * sim.model.dt
+    assert len(breaks) == 4
+    assert breaks.time_s.min() >= 0.4 - 1e-9 and breaks.time_s.max() <= 0.4 + every + 1e-9
+    assert np.all(breaks.radius_um < 0.9 * Rc * 1e3)  # bent further while not checked
+
+
 def test_a_joint_short_of_the_radius_does_not_break(tmp_path):
     Rc = 0.25
     EI = 1e9 * math.pi * 0.019**4 / 64
