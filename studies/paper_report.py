@@ -122,6 +122,10 @@ def report(studies: dict, work: Path, out: Path) -> int:
         if got:
             (out / name).mkdir(parents=True, exist_ok=True)
             write_lengths_table(got, out / name / "lengths.csv", params)
+            brk = [p["breaks"].assign(point=lab) for lab, p in got.items() if len(p["breaks"])]
+            if brk:
+                b = pd.concat(brk)
+                b[["point", *[c for c in b.columns if c != "point"]]].to_csv(out / name / "breaks.csv", index=False)
 
     # --- Fig. 7/8: the 3 x 3 grid
     grid = studies["fig07_08_grid"]
