@@ -175,14 +175,7 @@ Angle *creator(LAMMPS *lmp) { return new AngleFibreBend(lmp); }
 
 extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
 {
-  fibre_plugin_t plugin;
-  fibre_plugin_regfunc register_plugin = (fibre_plugin_regfunc) regfunc;
-  plugin.version = ((LAMMPS *) lmp)->version;    // built against this very library
-  plugin.style = "angle";
-  plugin.name = "fibre/bend";
-  plugin.info = "fibrelammps exact bending angle style M = K*alpha";
-  plugin.author = "fibrelammps developers";
-  plugin.creator.v1 = (fibre_plugin_factory1 *) &creator;
-  plugin.handle = handle;
-  (*register_plugin)(&plugin, lmp);
+  fibre_plugin_register(lmp, handle, regfunc, ((LAMMPS *) lmp)->version, "angle", "fibre/bend",
+                        "fibrelammps exact bending angle style M = K*alpha",
+                        (fibre_plugin_factory1 *) &creator, nullptr);
 }

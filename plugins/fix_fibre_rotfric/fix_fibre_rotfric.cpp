@@ -183,14 +183,7 @@ Fix *creator(LAMMPS *lmp, int argc, char **argv) { return new FixFibreRotfric(lm
 
 extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
 {
-  fibre_plugin_t plugin;
-  fibre_plugin_regfunc register_plugin = (fibre_plugin_regfunc) regfunc;
-  plugin.version = ((LAMMPS *) lmp)->version;
-  plugin.style = "fix";
-  plugin.name = "fibre/rotfric";
-  plugin.info = "fibrelammps rotational bead friction as bond couples";
-  plugin.author = "fibrelammps developers";
-  plugin.creator.v2 = (fibre_plugin_factory2 *) &creator;
-  plugin.handle = handle;
-  (*register_plugin)(&plugin, lmp);
+  fibre_plugin_register(lmp, handle, regfunc, ((LAMMPS *) lmp)->version, "fix", "fibre/rotfric",
+                        "fibrelammps rotational bead friction as bond couples", nullptr,
+                        (fibre_plugin_factory2 *) &creator);
 }

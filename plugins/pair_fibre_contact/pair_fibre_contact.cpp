@@ -836,14 +836,7 @@ Pair *creator(LAMMPS *lmp)
 
 extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
 {
-  fibre_plugin_t plugin;
-  fibre_plugin_regfunc register_plugin = (fibre_plugin_regfunc) regfunc;
-  plugin.version = ((LAMMPS *) lmp)->version;    // built against this very library
-  plugin.style = "pair";
-  plugin.name = "fibre/contact";
-  plugin.info = "fibrelammps segment-segment excluded volume + Coulomb friction contacts";
-  plugin.author = "fibrelammps developers";
-  plugin.creator.v1 = (fibre_plugin_factory1 *) &creator;
-  plugin.handle = handle;
-  (*register_plugin)(&plugin, lmp);
+  fibre_plugin_register(lmp, handle, regfunc, ((LAMMPS *) lmp)->version, "pair", "fibre/contact",
+                        "fibrelammps segment-segment excluded volume + Coulomb friction contacts",
+                        (fibre_plugin_factory1 *) &creator, nullptr);
 }
