@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from fibrelammps.physics.breakage import broken_fraction  # noqa: E402
+from fibrelammps.analysis import read_lengths
+from fibrelammps.physics.breakage import broken_fraction
 
 
 def load_point(work: Path, label: str) -> dict | None:
@@ -22,7 +22,7 @@ def load_point(work: Path, label: str) -> dict | None:
     summary = json.loads((d / "summary.json").read_text())
     if summary.get("status") != "complete":
         return None
-    lengths = pd.read_csv(d / "lengths.csv")
+    lengths = read_lengths(d)
     breaks = pd.read_csv(d / "breaks.csv") if (d / "breaks.csv").exists() else pd.DataFrame(columns=["time_s", "radius_um"])
     return {"summary": summary, "lengths": lengths, "breaks": breaks}
 

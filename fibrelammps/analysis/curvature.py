@@ -46,9 +46,8 @@ class JointCurvature(AnalysisBase):
         super().__init__(universe.trajectory, verbose=verbose, **kw)
         self.u = universe
         self._order = np.argsort(universe.atoms.ids)
-        mol = universe.atoms.resids[self._order]
+        self._mol = universe.atoms.resids[self._order]
         self._frag = np.asarray(fragments) if fragments is not None else None
-        self._mol = mol
         self.l = float(segment_length)
         self.thresholds = np.asarray(thresholds_um, float)
         self.edges = np.asarray(edges_um, float)

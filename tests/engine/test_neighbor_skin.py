@@ -30,7 +30,6 @@ def test_trajectory_independent_of_skin(tmp_path, skin):
     _, out, s_out = run_sim(_cfg(skin), tmp_path / "alt")
     a, b = read_dump(ref / "traj.lammpsdump"), read_dump(out / "traj.lammpsdump")
     assert len(a.steps) == len(b.steps) >= 3
-    # same physics to round-off (the sum order of forces changes with the lists); 1e-8 mm is
-    # far below the 1e-4 mm that one missed contact pair moves a bead in this run
+    # same physics to round-off (the sum order of forces changes with the lists)
     assert np.max(np.abs(a.positions() - b.positions())) < 1e-8
     assert s_ref["n_breaks"] == s_out["n_breaks"] > 0

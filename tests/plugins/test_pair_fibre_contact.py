@@ -232,13 +232,16 @@ class Lmp:
     def run0(self):
         self.L.command("run 0 post no")
 
-    def forces(self):
+    def _by_tag(self, name):
+        """A per-atom (n, 3) array of the owned atoms, rows by tag."""
         nl = self.L.extract_global("nlocal")
         tag = self.L.numpy.extract_atom("id")[:nl]
-        f = self.L.numpy.extract_atom("f")[:nl]
         out = np.zeros((self.L.get_natoms(), 3))
-        out[tag - 1] = f
+        out[tag - 1] = self.L.numpy.extract_atom(name)[:nl]
         return out
+
+    def forces(self):
+        return self._by_tag("f")
 
     def energy(self):
         from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_SCALAR, LMP_TYPE_VECTOR
@@ -249,12 +252,7 @@ class Lmp:
 
     def positions(self):
         """Current (wrapped) positions, rows by tag."""
-        nl = self.L.extract_global("nlocal")
-        tag = self.L.numpy.extract_atom("id")[:nl]
-        x = self.L.numpy.extract_atom("x")[:nl]
-        out = np.zeros((self.L.get_natoms(), 3))
-        out[tag - 1] = x
-        return out
+        return self._by_tag("x")
 
     def close(self):
         self.L.close()

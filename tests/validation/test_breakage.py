@@ -65,16 +65,19 @@ def _three_point(tmp_path, n_fibres, load_rate, model, extra_cfg=None, name="tp"
     return run_sim(cfg, tmp_path / name, topology=topo, extra_commands=extra)
 
 
-def test_critical_breaks_exactly_past_the_radius_and_conserves_length(tmp_path):
-    """K alpha = M = (F/2) l cos(alpha/2) at the middle bead (end loads F/2 on lever arms
-    l cos(alpha/2)): the joint angle alpha/2 reaches l/R_c at a known load."""
-    Rc = 0.25
-    EI = 1e9 * math.pi * 0.019**4 / 64
-    K = EI / L_SEG
-    # bead angle needed: 2 l/R_c; load F = 2 K alpha/l (quasi-static)
+def _critical_load(Rc):
+    """Three-point load (uN) that bends the middle bead of a 3-bead fibre (E = 1 GPa) to
+    joint radius R_c: K alpha = M = (F/2) l cos(alpha/2) at the middle bead (end loads F/2
+    on lever arms l cos(alpha/2)); the bead angle needed is 2 l/R_c (the joint's is half)."""
+    K = 1e9 * math.pi * 0.019**4 / 64 / L_SEG
     alpha_c = 2 * L_SEG / Rc
-    F_c = 2 * K * alpha_c / (L_SEG * math.cos(alpha_c / 2))
-    rate = F_c / 0.3  # reach it at t = 0.3 s
+    return 2 * K * alpha_c / (L_SEG * math.cos(alpha_c / 2))
+
+
+def test_critical_breaks_exactly_past_the_radius_and_conserves_length(tmp_path):
+    """The joint angle reaches l/R_c at a known load (quasi-static three-point bending)."""
+    Rc = 0.25
+    rate = _critical_load(Rc) / 0.3  # reach it at t = 0.3 s
     sim, out, summary = _three_point(tmp_path, 10, rate, "critical", {"breakage__critical_radius": f"{Rc * 1e3} um"})
     breaks = pd.read_csv(out / "breaks.csv")
     assert list(breaks.columns) == ["time_s", "fibre", "atom_a", "atom_b", "radius_um"]
@@ -96,10 +99,7 @@ def test_critical_breaks_exactly_past_the_radius_and_conserves_length(tmp_path):
 def test_no_break_before_the_start_time(tmp_path):
     """breakage.start_time: a joint past R_c at t = 0.3 s is cut at the first check from 0.4 s."""
     Rc = 0.25
-    EI = 1e9 * math.pi * 0.019**4 / 64
-    alpha_c = 2 * L_SEG / Rc
-    F_c = 2 * (EI / L_SEG) * alpha_c / (L_SEG * math.cos(alpha_c / 2))
-    sim, out, summary = _three_point(tmp_path, 4, F_c / 0.3, "critical", {"breakage__critical_radius": f"{Rc * 1e3} um",
+    sim, out, summary = _three_point(tmp_path, 4, _critical_load(Rc) / 0.3, "critical", {"breakage__critical_radius": f"{Rc * 1e3} um",
                                                                          "breakage__start_time": "0.4 s"})
     breaks = pd.read_csv(out / "breaks.csv")
     every = sim.model.breakage_every * sim.model.dt
@@ -110,8 +110,7 @@ def test_no_break_before_the_start_time(tmp_path):
 
 def test_a_joint_short_of_the_radius_does_not_break(tmp_path):
     Rc = 0.25
-    EI = 1e9 * math.pi * 0.019**4 / 64
-    F_c = 2 * (EI / L_SEG) * (2 * L_SEG / Rc) / (L_SEG * math.cos(L_SEG / Rc))
+    F_c = _critical_load(Rc)
     # hold at 97 % of the breaking load: ramp to 0.97 F_c in 0.2 s, then run on (the load keeps growing
     # only slowly past the end): choose a rate reaching 0.97 F_c at the end of the run
     sim, out, summary = _three_point(tmp_path, 5, 0.97 * F_c / 0.5, "critical",
@@ -122,9 +121,7 @@ def test_a_joint_short_of_the_radius_does_not_break(tmp_path):
 
 def _ks_radii(tmp_path, name, dt="2e-5 s", n=200, seed=7):
     Rmin, Rmax, m = 0.119, 0.371, 15.0
-    EI = 1e9 * math.pi * 0.019**4 / 64
-    a_end = 2 * L_SEG / (0.85 * Rmin)  # bead angle past R_min at the end of the ramp
-    F_max = 2 * (EI / L_SEG) * a_end / (L_SEG * math.cos(a_end / 2))
+    F_max = _critical_load(0.85 * Rmin)  # joints bent past R_min at the end of the ramp
     sim, out, summary = _three_point(tmp_path, n, F_max / 0.5, "probabilistic",
                                      {"run__seed": seed, "breakage__m": m}, name=name, dt=dt)
     return pd.read_csv(out / "breaks.csv"), sim
