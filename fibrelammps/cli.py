@@ -88,10 +88,15 @@ def cmd_run(args) -> int:
     if sim.rundir.rank != 0:
         return 0
     summary = json.loads((path / "summary.json").read_text())
+    c = summary.get("contacts")
+    closest = ""
+    if c:
+        near = [v for v in (c["min_between_D"], c["min_image_D"]) if v is not None]
+        closest = f", closest centre lines {min(near):.2f} D" if near else ", no contacts within the cutoff"
     print(
         f"done: {summary['steps']} steps in {summary['wall_time_s']:.1f} s wall "
         f"({summary['segment_steps_per_s']:.3g} segment-steps/s), max bond strain "
-        f"{100 * summary['max_bond_strain']:.2f} %; results in {path}"
+        f"{100 * summary['max_bond_strain']:.2f} %{closest}; results in {path}"
     )
     return 0
 

@@ -86,6 +86,7 @@ SCHEMA: dict[str, Field] = {
     "breakage.min_radius": Field("quantity", "119 um", "'probabilistic': radius below which every joint breaks (loop test minimum)", dim="mm", positive=True),
     "breakage.max_radius": Field("quantity", "371 um", "'probabilistic': radius above which no joint breaks (loop test maximum)", dim="mm", positive=True),
     "breakage.m": Field("float", 15.0, "'probabilistic': shape m of eq. 17", lo=-1e3, hi=1e3),
+    "breakage.sampling": Field("choice", "per_joint", "'probabilistic': 'per_joint' (each joint's strength drawn once from eq. 17; independent of the time step) or 'per_check' (eq. 17's probability drawn at every check; depends on the check interval, README)", choices=("per_joint", "per_check")),
     "breakage.start_time": Field("quantity", "0 s", "joints are checked from this time on: the packed cell relaxes at rest first (set with flow.ramp_time, whose first level is rest; paper sec. 5)", dim="s", nonnegative=True),
     "breakage.check_tolerance": Field("float", 0.02, "largest change of a joint angle between checks, as a fraction of the smallest threshold angle (sets the check interval)", lo=0.0, hi=1.0, physics=False),
     # cell
@@ -93,7 +94,7 @@ SCHEMA: dict[str, Field] = {
     "cell.aspect": Field("ratios", "auto", "couette: edge ratios [ax, ay, az] of the cell (volume from the fraction), or 'auto' (Lx = 1.2 fibre lengths, Ly = Lz)"),
     # contacts
     "contact.style": Field("choice", "segment", "'segment' (plugin pair fibre/contact: shortest distance between rod segments) or 'bead' (pair_style buck between bead centres: a reference for fine-bead scenes with bead spacing <= D; leaky at l = 5 D)", choices=("segment", "bead")),
-    "contact.A": Field("quantity", "500 uN", "excluded-volume force constant A of F = A exp(-B(2d/D - 2)) (a force; the paper's 250-1665 read as uN)", dim="uN", nonnegative=True),
+    "contact.A": Field("quantity", "500 mN", "excluded-volume force constant A of F = A exp(-B(2d/D - 2)) (a force; the paper's 250-1665 read as mN, README 'The A scale')", dim="uN", nonnegative=True),
     "contact.B": Field("float", 2.0, "excluded-volume decay constant B", lo=0.0, hi=100.0),
     "contact.friction": Field("float", 0.0, "Coulomb friction coefficient mu_f between fibres (eq. 15; the paper gives no value)", nonnegative=True, hi=10.0),
     "contact.cutoff": Field("float", 2.5e-3, "contact force cut off where F/A falls below this (2.5e-3: d_cut = 2.5 D at B = 2)", lo=0.0, hi=0.1),

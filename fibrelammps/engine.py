@@ -57,11 +57,17 @@ class RunState:
     records: list = field(default_factory=list)
     max_bond_strain: float = 0.0
     messages: list = field(default_factory=list)
-    strengths: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per bond (row of bonds), mm
+    strengths: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per joint (bead id), mm
     angles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), int))
     breaks: list = field(default_factory=list)  # rows of breaks.csv
     last_joint_alpha: np.ndarray | None = None  # joint angles at the previous check, rad
     max_joint_change: float = 0.0  # largest change of a joint angle between two checks, rad
+    contact_rows: list = field(default_factory=list)  # rows of contacts.csv
+    warned: set = field(default_factory=set)  # kinds of once-per-run warnings already given
+
+
+CONTACT_COLUMNS = ("time_s", "min_between_D", "min_image_D", "n_pairs_below_0.9D", "n_pairs_below_0.5D",
+                   "n_contacts", "max_pair_force_uN", "contact_dt_limit_s")
 
 
 def length_averages(lengths: np.ndarray) -> tuple[int, float, float]:
@@ -110,7 +116,7 @@ class Simulation:
         self.extra_commands = list(extra_commands or [])
         self.state.bonds = self.topology.bonds.copy()
         self.state.angles = self.topology.angles.copy()
-        self.state.strengths = self.model.breakage.strengths(len(self.state.bonds), self.state.rng)
+        self.state.strengths = self.model.breakage.strengths(self.topology.n_atoms, self.state.rng)
         self.state.messages += self.model.timestep.warnings
         self.lmp = None
         self._rotfric: RotationalFrictionForce | None = None
@@ -260,10 +266,17 @@ class Simulation:
         root = self.rundir.rank == 0
         lengths_fh = open(folder / "lengths.csv" if root else os.devnull, "w")
         lengths_fh.write("time_s,n_fibres,Ln_mm,Lw_mm\n")
+        contact = self.scene.contact_parameters(self.cfg, m)
+        contacts_fh = None
+        if contact is not None:
+            contacts_fh = open(folder / "contacts.csv" if root else os.devnull, "w")
+            contacts_fh.write(",".join(CONTACT_COLUMNS) + "\n")
+        self._contact = contact
+        self._contacts_fh = contacts_fh
         breaks_fh = None
         if m.breakage.active:
             breaks_fh = open(folder / "breaks.csv" if root else os.devnull, "w")
-            breaks_fh.write("time_s,fibre,atom_a,atom_b,radius_um\n")
+            breaks_fh.write("time_s,fibre,atom_a,atom_b,joint_atom,radius_um\n")
         bar = tqdm(total=m.duration, disable=not (self.progress and root), desc=f"{self.scene.name}",
                    bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g} s simulated [{elapsed}<{remaining}]")
         cwd = os.getcwd()
@@ -271,6 +284,7 @@ class Simulation:
             os.chdir(folder)  # the input names its files relative to the run directory
             self._start_lammps(folder, setup)
             self._write_record(lengths_fh, self._record(0.0))
+            self._census(0.0)
             every = m.output_every
             for k, ph in enumerate(m.phases()):
                 if self.state.step >= ph["stop"]:
@@ -285,8 +299,9 @@ class Simulation:
             os.chdir(cwd)
             bar.close()
             lengths_fh.close()
-            if breaks_fh is not None:
-                breaks_fh.close()
+            for fh in (breaks_fh, contacts_fh):
+                if fh is not None:
+                    fh.close()
             wall = time.perf_counter() - t0
             self._finish(folder, status, wall)
             if self.lmp is not None:
@@ -335,6 +350,7 @@ class Simulation:
                     self._phase_fresh = True  # LAMMPS drops the deleted bonds at its next set-up
             if self.state.step % every == 0:
                 self._write_record(lengths_fh, self._record(t))
+                self._census(t, x)
             bar.update(min(t, m.duration) - bar.n)
 
     # --------------------------------------------------------------- breakage
@@ -345,35 +361,34 @@ class Simulation:
         return np.ctypeslib.as_array(raw, shape=(n * 3,)).reshape(n, 3).copy()
 
     def _break_joints(self, t: float, breaks_fh, x: np.ndarray) -> int:
-        """Cut every joint whose radius of curvature is below its strength; return the count."""
-        from .physics.breakage import joint_angles
+        """Cut the joints (beads) whose radius of curvature is below their strength; return the count."""
+        from .physics.breakage import bead_angles
 
         st = self.state
         if len(st.bonds) == 0:
             return 0
-        alpha = joint_angles(x, st.bonds, self._box())
+        alpha = bead_angles(x, st.bonds, self._box())
         if st.last_joint_alpha is not None and len(st.last_joint_alpha) == len(alpha):
             st.max_joint_change = max(st.max_joint_change, float(np.max(np.abs(alpha - st.last_joint_alpha))))
-        cut = self.model.breakage.select(alpha, st.strengths, st.bonds)
+        joints, cut = self.model.breakage.select(alpha, st.strengths, st.bonds, st.rng)
         if len(cut) == 0:
             st.last_joint_alpha = alpha
             return 0
         l = self.model.segment_length
-        for k in cut:
+        for j, k in zip(joints, cut):
             a, b = (int(v) for v in st.bonds[k])
             row = {"time_s": t, "fibre": int(self.topology.molecule[a]), "atom_a": a + 1, "atom_b": b + 1,
-                   "radius_um": 1e3 * l / alpha[k]}
+                   "joint_atom": int(j) + 1, "radius_um": 1e3 * l / alpha[j]}
             st.breaks.append(row)
-            breaks_fh.write(f"{t:.10g},{row['fibre']},{a + 1},{b + 1},{row['radius_um']:.6g}\n")
+            breaks_fh.write(f"{t:.10g},{row['fibre']},{a + 1},{b + 1},{j + 1},{row['radius_um']:.6g}\n")
         breaks_fh.flush()
         pairs = st.bonds[cut]
         keep = np.ones(len(st.bonds), bool)
         keep[cut] = False
         st.bonds = st.bonds[keep]
-        st.strengths = st.strengths[keep]
-        # joints next to a cut lose a bead angle, so their angle changes by definition: measure
+        # the beads of a cut bond lose their angle, so their angle changes by definition: measure
         # the next change from the angles of the new bond set
-        st.last_joint_alpha = joint_angles(x, st.bonds, self._box())
+        st.last_joint_alpha = bead_angles(x, st.bonds, self._box())
         self._delete_bonds(pairs)
         return len(cut)
 
@@ -411,6 +426,67 @@ class Simulation:
         if self._rotfric is not None:
             self._rotfric.set_bonds(self.state.bonds, rotc[self.state.bonds[:, 0]])
 
+    # --------------------------------------------------------------- contacts
+    def _census(self, t: float, x: np.ndarray | None = None) -> None:
+        """Closest approaches and the contact step limit at an output (contacts.csv)."""
+        from .physics.contacts import contact_census
+
+        c = self._contact
+        if c is None:
+            return
+        if x is None:
+            x = self._positions_by_tag()
+        if self.rundir.rank != 0:
+            return
+        cen = contact_census(x, self.state.bonds, self._box(), diameter=c["D"], A=c["A"], B=c["B"],
+                             d_cut=c["d_cut"], zeta=self.model.drag.zeta, ext=c["ext"])
+        row = dict(zip(CONTACT_COLUMNS, (t, cen.min_between_D, cen.min_image_D, cen.n_below_0p9, cen.n_below_0p5,
+                                         cen.n_contacts, cen.max_pair_force_uN, cen.contact_dt_limit_s)))
+        self.state.contact_rows.append(row)
+        self._contacts_fh.write(",".join(f"{row[k]:.8g}" for k in CONTACT_COLUMNS) + "\n")
+        self._contacts_fh.flush()
+        if cen.n_below_0p5:
+            self._warn_once("leak", f"contacts do not hold: {cen.n_below_0p5} segment pairs closer than 0.5 D at "
+                            f"t = {t:.4g} s (closest {cen.min_D:.2f} D), fibres pass through each other; raise "
+                            f"contact.A (now {self.cfg.raw['contact.A']})")
+        # the measured limit is a Gershgorin bound (exact for an isolated pair): runs are stable
+        # somewhat above it, so warn from twice it on
+        if self.model.dt > 2.0 * cen.contact_dt_limit_s:
+            self._warn_once("step", f"the contact forces carried at t = {t:.4g} s (largest pair "
+                            f"{cen.max_pair_force_uN:.4g} uN) set a step limit of {cen.contact_dt_limit_s:.3g} s, "
+                            f"below half the step {self.model.dt:.3g} s: the run may go unstable; lower "
+                            f"numerics.safety or set run.timestep")
+
+    def _warn_once(self, kind: str, msg: str) -> None:
+        """Warn (and note in summary.json) the first time a kind of problem shows in a run."""
+        if kind in self.state.warned:
+            return
+        self.state.warned.add(kind)
+        self.state.messages.append(msg)
+        warnings.warn(msg, stacklevel=3)
+
+    def contact_summary(self) -> dict | None:
+        """Run-wide extremes of contacts.csv (None without contacts)."""
+        rows = self.state.contact_rows
+        if not rows:
+            return None
+        dt_lim = min(r["contact_dt_limit_s"] for r in rows)
+
+        def finite(v):
+            return v if math.isfinite(v) else None
+
+        out = {
+            "min_between_D": min(r["min_between_D"] for r in rows),
+            "min_image_D": min(r["min_image_D"] for r in rows),
+            "max_pairs_below_0.9D": max(r["n_pairs_below_0.9D"] for r in rows),
+            "max_pairs_below_0.5D": max(r["n_pairs_below_0.5D"] for r in rows),
+            "max_pair_force_uN": max(r["max_pair_force_uN"] for r in rows),
+            "min_contact_dt_limit_s": dt_lim,
+            "dt_over_contact_limit": self.model.dt / dt_lim,
+            "outputs": len(rows),
+        }
+        return {k: finite(float(v)) for k, v in out.items()}
+
     def _write_record(self, fh, row):
         fh.write(f"{row['time_s']:.10g},{row['n_fibres']},{row['Ln_mm']:.10g},{row['Lw_mm']:.10g}\n")
         fh.flush()
@@ -436,6 +512,7 @@ class Simulation:
             "n_fibres_final": len(self.current_topology().fragment_lengths(m.segment_length)),
             "breakage_check_every_steps": m.breakage_every if m.breakage.active else None,
             "breakage_max_joint_angle_change_per_check_rad": self.state.max_joint_change,
+            "contacts": self.contact_summary(),
             "timestep_limits_s": m.timestep.limits,
             "timestep_limiting": m.timestep.limiting,
             "scene_info": self.topology.info,

@@ -193,6 +193,7 @@ def _breakage(v: dict, l: float) -> Breakage:
         min_radius=to_model(v["breakage.min_radius"]),
         max_radius=to_model(v["breakage.max_radius"]),
         m=v["breakage.m"],
+        sampling=v["breakage.sampling"],
     )
     if b.model == "probabilistic" and not b.min_radius < b.max_radius:
         raise ConfigError(

@@ -22,6 +22,10 @@ FILE_UNITS = {
     "traj.lammpsdump": "columns id mol type xu yu zu; unwrapped coordinates mm; box mm (triclinic); 'time' = step*dt s",
     "log.lammps": "thermo: time s, c_maxbond (longest bond) mm",
     "lengths.csv": "time_s (s), n_fibres (count), Ln_mm and Lw_mm (number- and weight-average length, mm)",
+    "contacts.csv": ("time_s (s); min_between_D, min_image_D: closest centre lines between bodies and to a body's "
+                     "own periodic image, in units of the fibre diameter D; n_pairs_below_0.9D, n_pairs_below_0.5D, "
+                     "n_contacts (segment pairs within the cutoff): counts; max_pair_force_uN (uN); "
+                     "contact_dt_limit_s: explicit step limit from the forces carried (s)"),
     "summary.json": "keys carry their unit as a suffix (_s, _mm, ...)",
     "in.lammps": "units lj read as g-mm-s (see units)",
 }

@@ -1,5 +1,5 @@
-"""Reproduce the seed paper's studies (Chang et al. 2020, Figs. 6, 7/8, 10/11, 14, 15) on a
-scaled shear cell.
+"""Reproduce the seed paper's studies (Chang et al. 2020, Figs. 6, 7/8, 10/11, 14, 15) on the
+paper's own shear cell (1000 fibres of 2.5 mm; A read in mN, README "The A scale").
 
     python studies/paper.py run [STUDY ...] [--jobs 2]   # simulate (skips complete points)
     python studies/paper.py report                       # tables and plots in runs/paper/
@@ -32,7 +32,7 @@ def _grid() -> dict:
     pts = {}
     for rc in (200, 250, 300):
         for a in (250, 500, 750):
-            pts[f"rc{rc}_A{a}"] = {"breakage.critical_radius": f"{rc} um", "contact.A": f"{a} uN"}
+            pts[f"rc{rc}_A{a}"] = {"breakage.critical_radius": f"{rc} um", "contact.A": f"{a} mN"}
     return pts
 
 
@@ -40,9 +40,7 @@ def _grid() -> dict:
 # (the loop test's mean, 204.6 um, as in Fig. 11)
 STUDIES: dict[str, dict[str, dict[str, str]]] = {
     "fig07_08_grid": _grid(),
-    # at A = 1665 uN contacts stretch 7 %-target bonds past 10 % (l_max): stiffer bonds here
-    "fig06_empirical_A": {"rc200_A1665": {"breakage.critical_radius": "200 um", "contact.A": "1665 uN",
-                                          "numerics.max_bond_strain": "0.03"}},
+    "fig06_empirical_A": {"rc200_A1665": {"breakage.critical_radius": "200 um", "contact.A": "1665 mN"}},
     "fig10_11_relaxation": {
         **{f"ramp_rc{rc}_A500": {**RAMP, "breakage.critical_radius": f"{rc} um"} for rc in (200, 250, 300)},
         # the ramp's first level is rest (0.1 s): let the packed joints relax there before they
@@ -53,13 +51,13 @@ STUDIES: dict[str, dict[str, dict[str, str]]] = {
         "ramp_prob_m15_A500": {**RAMP, "breakage.model": "probabilistic", "breakage.min_radius": "119 um",
                                "breakage.max_radius": "371 um", "breakage.m": "15", "run.duration": "20 s"},
     },
-    # speed against error: the study's numerics (above) against strict ones (the defaults'
-    # safety 0.5 and break-check tolerance 0.02, bonds 3x stiffer), and a second packing seed as
-    # the yardstick of the noise, on the first second of the fastest-breaking grid point
+    # speed against error: the study's (default) numerics against strict ones (half the step,
+    # bonds twice as stiff, half the break-check tolerance), and a second packing seed as the
+    # yardstick of the noise, on the first second of the fastest-breaking grid point
     "numerics_check": {
         "check_fast_rc300_A500": {"breakage.critical_radius": "300 um", "run.duration": "1 s"},
-        "check_strict_rc300_A500": {"breakage.critical_radius": "300 um", "run.duration": "1 s", "numerics.safety": "0.5",
-                                    "numerics.max_bond_strain": "0.02", "breakage.check_tolerance": "0.02"},
+        "check_strict_rc300_A500": {"breakage.critical_radius": "300 um", "run.duration": "1 s", "numerics.safety": "0.25",
+                                    "numerics.max_bond_strain": "0.005", "breakage.check_tolerance": "0.01"},
         "check_seed2_rc300_A500": {"breakage.critical_radius": "300 um", "run.duration": "1 s", "run.seed": "2"},
     },
 }

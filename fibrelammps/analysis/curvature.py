@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 from MDAnalysis.analysis.base import AnalysisBase
 
-from ..physics.breakage import joint_angles
+from ..physics.breakage import bead_angles, joint_beads
 
 _NO_WRAP = (1e12, 1e12, 1e12, 0.0, 0.0, 0.0)  # positions are unwrapped: no minimum image
 
@@ -15,8 +15,9 @@ _NO_WRAP = (1e12, 1e12, 1e12, 0.0, 0.0, 0.0)  # positions are unwrapped: no mini
 class JointCurvature(AnalysisBase):
     """Radius of curvature R = l/alpha at every joint in every frame (the breakage measure).
 
-    Joints are bonds between consecutive bead ids of one fragment; a joint's bend alpha is
-    the mean of the bead angles on its two sides (:func:`fibrelammps.physics.breakage.joint_angles`).
+    Bonds join consecutive bead ids of one fragment; a joint is a bead with two bonds and its
+    bend alpha the angle between them (:func:`fibrelammps.physics.breakage.bead_angles`), the
+    measure the breakage criterion uses.
 
     Parameters
     ----------
@@ -82,11 +83,12 @@ class JointCurvature(AnalysisBase):
         label = self._mol if self._frag is None else self._frag[self._ts.frame]
         k = np.nonzero(label[:-1] == label[1:])[0]
         bonds = np.column_stack([k, k + 1])
+        joints = joint_beads(len(x), bonds)
         self.results.times[i] = self._ts.time
-        self.results.n_joints[i] = len(bonds)
-        if not len(bonds):
+        self.results.n_joints[i] = len(joints)
+        if not len(joints):
             return
-        alpha = joint_angles(x, bonds, _NO_WRAP)
+        alpha = bead_angles(x, bonds, _NO_WRAP)[joints]
         r_um = 1e3 * self.l / np.maximum(alpha, 1e-300)
         self.results.min_radius_um[i] = r_um.min()
         self.results.count_below[i] = (r_um[:, None] < self.thresholds[None, :]).sum(axis=0)

@@ -1,18 +1,27 @@
 """Fibre breakage at the joints (paper sec. 3 and 6).
 
-Representation. Beads are segment centres, so the joint between segments k and k+1 is
-crossed by the bond (k, k+1); the bending angle potential acts at the beads. The bend of
-a joint is taken as the mean of the bead angles on its two sides,
-alpha_joint = (alpha_k + alpha_{k+1})/2 (alpha = 0 beyond a free end), which is the angle
-between the two segments' directions for a smoothly bent fibre, and its radius of
-curvature is R = l/alpha_joint. A joint breaks when R drops below its strength R_c; cutting
-its bond conserves length (fragments are whole segments).
+Representation. The bonds (length l, between neighbouring segment centres) play the paper's
+rods and the beads their connections: the paper's joint is a bead with two bonds, its bend
+alpha the angle between those bonds (the angle the bending potential acts on, M = alpha EI/l)
+and its radius of curvature R = l/alpha (eq. 11 with 1/rho = M/EI). A joint breaks when R drops
+below its strength R_c.
+
+The cut. A bead is a whole segment, so the break goes at one of its two bonds: the one toward
+the more bent of its two neighbours (where the curvature peak between the three beads lies, so
+the cut is the nearer of the two possible cuts to the peak); with equally bent neighbours (an
+isolated kink, a uniform arc) the bond to the lower bead id. Either way the fragments are whole
+segments and length is conserved; each new end is within l/2 of the bead's centre.
 
 Strengths. ``critical``: R_c is the same for every joint. ``probabilistic`` (eq. 16-17): the
 fraction of joints broken once R has come down to R is
 P = (exp(m x) - 1)/(exp(m) - 1), x = (R_max - R)/(R_max - R_min). Each joint draws its
 strength once, x_c = ln(1 + u (e^m - 1))/m with u ~ U(0, 1), R_c = R_max - x_c (R_max - R_min),
 so P is reproduced exactly whatever the time step or the check interval.
+
+``per_check`` sampling (``breakage.sampling``, the paper's likely reading): at every check a
+joint with R in [R_min, R_max] breaks with probability P(R) of eq. 17 (always below R_min). A
+joint held at R then survives n checks with probability (1 - P)^n, so its break radii depend on
+how often it is checked (:func:`per_check_break_cdf`).
 """
 
 from __future__ import annotations
@@ -61,10 +70,17 @@ def bead_angles(x: np.ndarray, bonds: np.ndarray, box: tuple) -> np.ndarray:
     return alpha
 
 
-def joint_angles(x: np.ndarray, bonds: np.ndarray, box: tuple) -> np.ndarray:
-    """Bend (rad) of each bond's joint: the mean of the bead angles at its two ends."""
-    alpha = bead_angles(x, bonds, box)
-    return 0.5 * (alpha[bonds[:, 0]] + alpha[bonds[:, 1]])
+def joint_beads(n_beads: int, bonds: np.ndarray) -> np.ndarray:
+    """Ids of the beads with two bonds (the joints), ascending."""
+    count = np.bincount(np.asarray(bonds).ravel(), minlength=n_beads) if len(bonds) else np.zeros(n_beads, int)
+    return np.nonzero(count == 2)[0]
+
+
+def per_check_break_cdf(radii, r_min: float, r_max: float, m: float) -> np.ndarray:
+    """``per_check``: probability that a joint has broken by the time it has been checked at the
+    radii ``radii`` in turn (one check each): 1 - prod (1 - P(R_i))."""
+    p = broken_fraction(np.asarray(radii, dtype=float), r_min, r_max, m)
+    return 1.0 - np.cumprod(1.0 - p)
 
 
 @dataclass
@@ -75,6 +91,9 @@ class Breakage:
     ----------
     model : str
         ``"none"``, ``"critical"`` or ``"probabilistic"``.
+    sampling : str
+        ``probabilistic`` only: ``"per_joint"`` (strengths drawn once) or ``"per_check"``
+        (eq. 17 drawn at every check).
     segment_length : float
         l, mm.
     critical_radius : float
@@ -89,6 +108,11 @@ class Breakage:
     min_radius: float = 0.119
     max_radius: float = 0.371
     m: float = 15.0
+    sampling: str = "per_joint"
+
+    @property
+    def per_check(self) -> bool:
+        return self.model == "probabilistic" and self.sampling == "per_check"
 
     @property
     def active(self) -> bool:
@@ -99,35 +123,68 @@ class Breakage:
         """The largest strength any joint can have, mm."""
         return self.critical_radius if self.model == "critical" else self.max_radius
 
-    def strengths(self, n_joints: int, rng: np.random.Generator) -> np.ndarray:
+    def strengths(self, n_beads: int, rng: np.random.Generator) -> np.ndarray:
+        """Per-bead strength R_c (mm); ``per_check`` draws at every check instead (zeros)."""
         if self.model == "critical":
-            return np.full(n_joints, self.critical_radius)
-        if self.model == "probabilistic":
-            return sample_strengths(n_joints, self.min_radius, self.max_radius, self.m, rng)
-        return np.zeros(n_joints)
+            return np.full(n_beads, self.critical_radius)
+        if self.model == "probabilistic" and not self.per_check:
+            return sample_strengths(n_beads, self.min_radius, self.max_radius, self.m, rng)
+        return np.zeros(n_beads)
 
-    def select(self, alpha_joint: np.ndarray, strength: np.ndarray, bonds: np.ndarray | None = None) -> np.ndarray:
-        """Indices of the joints to cut: R = l/alpha below the joint's strength.
+    def select(self, alpha: np.ndarray, strength: np.ndarray, bonds: np.ndarray,
+               rng: np.random.Generator | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The joints that break in this check and the bonds cut for them.
 
-        With ``bonds`` given, of two critical joints that share a bead only the more
-        critical one (largest alpha*R_c/l; ties to the lower index) is cut in this check:
-        the break relieves the moment across its neighbour, which the next check sees.
+        Parameters
+        ----------
+        alpha : (n_beads,) float
+            Bead angles, rad (0 where a bead lacks a bond).
+        strength : (n_beads,) float
+            Per-joint R_c, mm (ignored by ``per_check``).
+        bonds : (nb, 2) int
+            The current bonds (k, k+1).
+        rng : numpy Generator
+            ``per_check`` draws.
+
+        Returns
+        -------
+        (joint beads, rows of ``bonds`` to cut), both ascending by joint.
+
+        A joint breaks when R = l/alpha < R_c (``per_check``: with probability eq. 17). Joints
+        are taken most critical first; a break relieves the moments of the joints next to the
+        cut bond's beads, so those are left to the next check (no two cuts in three beads).
         """
-        # R < R_c  <=>  alpha > l/R_c (no division by a zero angle)
-        excess = alpha_joint * strength / self.segment_length
-        cand = np.nonzero(excess > 1.0)[0]
-        if bonds is None or len(cand) < 2:
-            return cand
-        order = cand[np.argsort(-excess[cand], kind="stable")]
-        used: set = set()
-        keep = []
-        for k in order:
-            a, b = int(bonds[k, 0]), int(bonds[k, 1])
-            if a in used or b in used:
+        n = len(alpha)
+        l = self.segment_length
+        if self.per_check:
+            with np.errstate(divide="ignore"):
+                radius = np.where(alpha > 0, l / np.maximum(alpha, 1e-300), np.inf)
+            p = np.where(alpha > 0, broken_fraction(np.minimum(radius, 1e300), self.min_radius, self.max_radius, self.m), 0.0)
+            hit = rng.uniform(0.0, 1.0, n) < p
+            excess = alpha * self.max_radius / l
+        else:
+            # R < R_c  <=>  alpha > l/R_c (no division by a zero angle)
+            excess = alpha * strength / l
+            hit = excess > 1.0
+        cand = np.nonzero(hit & (alpha > 0))[0]
+        fwd = np.full(n + 1, -1)
+        back = np.full(n + 1, -1)
+        if len(bonds):
+            fwd[bonds[:, 0]] = np.arange(len(bonds))
+            back[bonds[:, 1]] = np.arange(len(bonds))
+        padded = np.concatenate([[0.0], alpha, [0.0]])  # padded[k + 1] = alpha[k]
+        blocked = np.zeros(n + 3, bool)
+        joints, rows = [], []
+        for k in cand[np.argsort(-excess[cand], kind="stable")]:
+            if blocked[k + 1] or fwd[k] < 0 or back[k] < 0:
                 continue
-            used.update((a, b))
-            keep.append(k)
-        return np.array(sorted(keep), dtype=int)
+            forward = padded[k + 2] > padded[k] + 1e-9  # alpha[k+1] > alpha[k-1] beyond rounding
+            a = k if forward else k - 1  # the cut bond is (a, a+1)
+            blocked[a:a + 4] = True  # beads a-1 .. a+2 (shifted by one)
+            joints.append(int(k))
+            rows.append(int(fwd[k] if forward else back[k]))
+        order = np.argsort(joints)
+        return np.array(joints, dtype=int)[order], np.array(rows, dtype=int)[order]
 
     def check_interval(self, dt: float, shear_rate: float, tolerance: float = 0.02) -> int:
         """Steps between checks so that a joint angle cannot move past a threshold by more

@@ -144,6 +144,10 @@ class Scene:
         """Extra stability limits (s) this scene's physics adds (contacts ...)."""
         return {}
 
+    def contact_parameters(self, cfg: Config, model) -> dict | None:
+        """Contact law of this scene (A uN, B, D mm, d_cut mm, ext ...), or None without contacts."""
+        return None
+
     def context(self, cfg: Config, model) -> dict:
         """Extra template variables of this scene."""
         return {}

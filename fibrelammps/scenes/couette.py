@@ -32,21 +32,40 @@ def cell_box(n_fibres: int, n_beads: int, l: float, D: float, phi: float, aspect
     """Box edges (mm) holding ``n_fibres`` at volume fraction ``phi``.
 
     ``aspect`` = (ax, ay, az) edge ratios, or "auto": Lx = 1.2 fibre lengths along the flow
-    (an aligned fibre stays clear of its own image), Ly = Lz; for a small cell, where that
-    would make Ly < Lx/3, the ratios 3:1:1 (a thin cell is mostly periodic images).
+    (an aligned fibre stays clear of its own image), Ly = Lz (a cube when that is longer).
     """
     volume = n_fibres * n_beads * l * math.pi * D**2 / 4.0 / phi
     if aspect == "auto":
         lx = 1.2 * fibre_length
         ly = math.sqrt(volume / lx)
-        if ly > lx:  # few short fibres: a cube
+        if ly > lx:  # many short fibres: a cube
             return np.full(3, volume ** (1 / 3))
-        if ly >= lx / 3:
-            return np.array([lx, ly, ly])
-        aspect = (3.0, 1.0, 1.0)
+        return np.array([lx, ly, ly])
     a = np.asarray(aspect, dtype=float)
     scale = (volume / np.prod(a)) ** (1.0 / 3.0)
     return a * scale
+
+
+#: smallest cross-section edge of a couette cell, in fibre lengths: an isotropic fibre spans L/2
+#: across on average, so a thinner cell makes fibres meet their own Lees-Edwards images routinely
+MIN_CROSS_SECTION = 0.5
+
+
+def min_fibres_for_cross_section(n_beads: int, l: float, D: float, phi: float) -> int:
+    """Fewest fibres for which the auto cell (Lx = 1.2 L) is at least L/2 across."""
+    L = n_beads * l
+    volume = 1.2 * L * (MIN_CROSS_SECTION * L) ** 2
+    return int(math.ceil(volume * phi / (L * math.pi * D**2 / 4.0) - 1e-9))
+
+
+def check_cross_section(box: np.ndarray, fibre_length: float, n_min: int) -> None:
+    """Refuse a pencil cell: Ly or Lz below half a fibre length."""
+    thin = min(box[1], box[2])
+    if thin < MIN_CROSS_SECTION * fibre_length * (1.0 - 1e-9):
+        raise ConfigError(
+            f"fibres.count: the cell {np.round(box, 3).tolist()} mm is {thin / fibre_length:.2f} fibre lengths across "
+            f"(at least {MIN_CROSS_SECTION:g} needed, else fibres meet their own periodic images); use at least "
+            f"{n_min} fibres of this length at this fraction, shorter fibres, or a cell.aspect with Ly, Lz >= L/2")
 
 
 class Couette(Scene):
@@ -56,9 +75,9 @@ class Couette(Scene):
     template = "couette.lammps.j2"
     defaults = {
         "fibres.count": 60,
-        "fibres.length": "1 mm",
-        "run.duration": "0.5 s",
-        "run.output_interval": "0.05 s",
+        "fibres.length": "0.6 mm",
+        "run.duration": "0.1 s",
+        "run.output_interval": "0.01 s",
         "hydro.rotational_friction_fix": "plugin",
     }
 
@@ -92,9 +111,17 @@ class Couette(Scene):
         return A * rho * math.exp(2.0 * B), rho
 
     def timestep_limits(self, cfg, model) -> dict:
+        """Contact limit zeta/k at the stiffness k = 2B F/D of the force F a contact carries.
+
+        F: the larger of A (the packing starts every close pair at d ~ D) and the peak tension
+        the flow puts on a fibre. The run measures the forces it really carries at every output
+        (contacts.csv: contact_dt_limit_s) and warns when the step exceeds that limit.
+        """
+        from ..physics.bonds import peak_tension
+
         c = self.contact_parameters(cfg, model)
-        # stiffness of the contact law at d = 0.9 D; relative mobility of two bead ends 2/zeta
-        k_c = c["A"] * 2.0 * c["B"] / c["D"] * math.exp(0.2 * c["B"])
+        force = max(c["A"], peak_tension(model.drag.zeta, model.shear_rate, model.segment_length, model.n_segments))
+        k_c = 2.0 * c["B"] * force / c["D"]
         return {"contacts": model.drag.zeta / k_c} if k_c > 0 else {}
 
     def context(self, cfg, model) -> dict:
@@ -112,6 +139,9 @@ class Couette(Scene):
         return {
             "contact_style": "segment",
             "contact": {k: f"{val:.10g}" for k, val in c.items()},
+            # with friction: the per-contact regularisation that keeps the explicit Coulomb
+            # force from flipping sign step by step (plugin README, Friction)
+            "contact_zeta": f"{model.drag.zeta:.10g}" if c["mu"] > 0 else None,
             "skin": f"{skin:.10g}",
             # the partner bead of every ghost segment owner must be present (plugin README)
             "comm_cutoff": f"{3.0 * c['l_max'] + c['d_cut'] + skin + 1e-6:.10g}",
@@ -128,6 +158,7 @@ class Couette(Scene):
         box = cell_box(v["fibres.count"], n, l, D, phi, v["cell.aspect"], n * l)
         if v["cell.size"] != "auto":
             raise ConfigError("cell.size: the couette cell is sized by fibres.weight_fraction; set cell.aspect instead")
+        check_cross_section(box, n * l, min_fibres_for_cross_section(n, l, D, phi))
         thin = 2.0 * (l + D + to_model(v["fibres.min_gap"]))
         if box.min() <= thin:
             raise ConfigError(f"fibres.count: {v['fibres.count']} fibres make a cell {box.round(3).tolist()} mm, "

@@ -8,19 +8,9 @@ import math
 import numpy as np
 
 from ..config import ConfigError
+from ..physics.geometry import segment_distance
 from ..units import to_model
 from .base import Scene, Topology, cell_size
-
-
-def _segment_distance(p0, p1, q0, q1) -> float:
-    """Shortest distance between two segments (scalar version; small scenes only)."""
-    u, v, w = p1 - p0, q1 - q0, p0 - q0
-    a, b, c, d, e = u @ u, u @ v, v @ v, u @ w, v @ w
-    den = a * c - b * b
-    s = 0.0 if den < 1e-14 * a * c else np.clip((b * e - c * d) / den, 0, 1)
-    t = np.clip((b * s + e) / c, 0, 1) if c > 0 else 0.0
-    s = np.clip((b * t - d) / a, 0, 1) if a > 0 else 0.0
-    return float(np.linalg.norm(w + s * u - t * v))
 
 
 class ShearCell(Scene):
@@ -59,7 +49,7 @@ class ShearCell(Scene):
             for (a2, b2) in rods:
                 # nearest periodic image of the other rod's centre
                 shift = np.round(((a2 + b2) / 2 - c) / box) * box
-                if _segment_distance(a, b, a2 - shift, b2 - shift) < 2.0 * D:
+                if segment_distance(a, b, a2 - shift, b2 - shift)[0] < 2.0 * D:
                     ok = False
                     break
             if ok:

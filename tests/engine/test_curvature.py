@@ -25,14 +25,16 @@ def test_arc_radii(tmp_path, R0):
     r_inner = 1e3 * L / theta
     thr = (0.999 * r_inner, 1.001 * r_inner, 1.001 * 2 * r_inner)
     res = JointCurvature.from_run(out, thresholds_um=thr).run().results
-    assert res.times[0] == 0.0 and res.n_joints[0] == 2 * (n - 1)
+    # joints are the beads with two bonds: n - 2 per fibre
+    assert res.times[0] == 0.0 and res.n_joints[0] == 2 * (n - 2)
+    # chords of a circle: every joint of the arc at l/theta = R0 (1 - O(l^2/R0^2)); none on the straight fibre
     assert res.min_radius_um[0] == pytest.approx(r_inner, rel=1e-4)  # float32 positions
-    # inner joints at l/theta; the two end joints of the arc at 2 l/theta; none on the straight fibre
-    assert list(res.count_below[0]) == [0, n - 3, n - 1]
+    assert r_inner == pytest.approx(1e3 * R0, rel=(L / R0) ** 2 / 20)
+    assert list(res.count_below[0]) == [0, n - 2, n - 2]
     in_range = lambda r: 100.0 <= r < 1000.0  # noqa: E731 (the default histogram edges)
-    assert res.histogram[0].sum() == (n - 3) * in_range(r_inner) + 2 * in_range(2 * r_inner)
-    # a cut in the middle of the arc (fragments 1 | 2): one joint fewer, two more end joints
+    assert res.histogram[0].sum() == (n - 2) * in_range(r_inner)
+    # a cut in the middle of the arc (fragments 1 | 2): the two beads at the cut lose their joint
     frag = np.repeat([[1] * 5 + [2] * 5 + [3] * n], len(res.times), axis=0)
     cut = JointCurvature(open_run(out), fragments=frag, segment_length=L, thresholds_um=thr).run().results
-    assert cut.n_joints[0] == 2 * (n - 1) - 1
-    assert list(cut.count_below[0]) == [0, 4, 8]
+    assert cut.n_joints[0] == 2 * (n - 2) - 2
+    assert list(cut.count_below[0]) == [0, n - 4, n - 4]

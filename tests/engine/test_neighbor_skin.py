@@ -12,10 +12,13 @@ def _cfg(skin):
     # a dense couette cell with contacts and breakage: the contact plugin's trimmed neighbour
     # list and the ghost cutoff both depend on the skin. Fibres shorter than the cell, so that
     # none lies (nearly) collinear with its own periodic image: that contact is ill-conditioned
-    # and amplifies round-off, which would hide what this test is about.
+    # and amplifies round-off, which would hide what this test is about. A weak A: eq. 14 is cut
+    # off with a force step F(d_cut) = 2.5e-3 A, and at mN A that step turns the round-off of the
+    # sum order into a pair crossing the cutoff a step apart (nm differences); the lists do not
+    # depend on A.
     return make_cfg("couette", fibres__count=120, fibres__length="0.5 mm", cell__aspect=[1, 1, 1], run__duration="0.02 s",
                     run__output_interval="0.01 s", breakage__model="critical", breakage__critical_radius="400 um",
-                    numerics__neighbor_skin=skin, run__seed=7)
+                    numerics__neighbor_skin=skin, run__seed=7, contact__A="500 uN")
 
 
 def test_skin_renders_and_is_not_physics(tmp_path):

@@ -8,7 +8,8 @@ import pytest
 from conftest import make_cfg
 from fibrelammps.engine import scene_model
 from fibrelammps.scenes import SCENES
-from fibrelammps.scenes.couette import cell_box, volume_fraction
+from fibrelammps.config import ConfigError
+from fibrelammps.scenes.couette import cell_box, min_fibres_for_cross_section, volume_fraction
 from fibrelammps.scenes.packing import min_surface_gap
 
 
@@ -26,15 +27,15 @@ def test_paper_cell_volume():
 @pytest.mark.parametrize("orientation,angle,wf", [("isotropic", "0.5 rad", 0.30), ("aligned", "0.3 rad", 0.30),
                                                   ("planar", "0.4 rad", 0.15)])
 def test_generated_cell(orientation, angle, wf):
-    cfg = make_cfg("couette", fibres__count=30, fibres__length="0.8 mm", fibres__orientation=orientation,
+    cfg = make_cfg("couette", fibres__count=40, fibres__length="0.5 mm", fibres__orientation=orientation,
                    fibres__max_joint_angle=angle, fibres__weight_fraction=wf, run__seed=3)
     model = scene_model(cfg)
     topo = SCENES["couette"].build(cfg, model, np.random.default_rng(3))
     info = topo.info
     phi = volume_fraction(wf, 2.55e-3, 0.9e-3)
     assert info["volume_fraction"] == pytest.approx(phi, rel=1e-6)
-    assert topo.n_atoms == 30 * 8 and len(topo.bonds) == 30 * 7
-    pos = topo.positions.reshape(30, 8, 3)
+    assert topo.n_atoms == 40 * 5 and len(topo.bonds) == 40 * 4
+    pos = topo.positions.reshape(40, 5, 3)
     gap = min_surface_gap(pos, topo.box, 0.1, 0.019)
     assert gap >= 0.2e-3 - 1e-9
     b = np.diff(pos, axis=1)
@@ -77,8 +78,29 @@ pair_coeff * * {a_b!r} {rho!r} 0.0
             assert abs(f[1, 0]) == pytest.approx(A * math.exp(-B * (2 * r / D - 2)), rel=1e-10)
     finally:
         lmp.close()
-    cfg = make_cfg("couette", fibres__count=30, fibres__length="0.8 mm", contact__style="bead")
+    cfg = make_cfg("couette", fibres__count=40, fibres__length="0.5 mm", contact__style="bead")
     from fibrelammps.engine import Simulation
 
     text = Simulation(cfg, run_dir=tmp_path / "x", progress=False).render_input()
     assert "pair_style      buck" in text and "fibre/contact" not in text
+
+
+@pytest.mark.parametrize("length,segments", [("2.5 mm", 25), ("0.8 mm", 8), ("0.5 mm", 5)])
+def test_pencil_cells_are_refused(length, segments):
+    """A cross-section under L/2 makes fibres meet their own images: refused, naming the keys."""
+    phi = volume_fraction(0.3, 2.55, 0.9)
+    n_min = min_fibres_for_cross_section(segments, 0.1, 0.019, phi)
+    L = segments * 0.1
+    # the fewest fibres give a cross-section of L/2 (to rounding), one fewer does not
+    box = cell_box(n_min, segments, 0.1, 0.019, phi, "auto", L)
+    assert box[1] >= 0.5 * L * (1 - 1e-9) and cell_box(n_min - 1, segments, 0.1, 0.019, phi, "auto", L)[1] < 0.5 * L
+    cfg = make_cfg("couette", fibres__count=n_min - 1, fibres__length=length)
+    with pytest.raises(ConfigError, match=r"fibres\.count.*cell\.aspect"):
+        SCENES["couette"].build(cfg, scene_model(cfg), np.random.default_rng(0))
+    assert min_fibres_for_cross_section(25, 0.1, 0.019, phi) <= 1000  # the paper's cell passes
+
+
+def test_the_old_study_pencil_is_refused():
+    cfg = make_cfg("couette", fibres__count=40, fibres__length="2.5 mm", cell__aspect=[11.19, 1, 1])
+    with pytest.raises(ConfigError, match="0.11 fibre lengths across"):
+        SCENES["couette"].build(cfg, scene_model(cfg), np.random.default_rng(0))

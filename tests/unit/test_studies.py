@@ -30,7 +30,7 @@ def test_the_paper_grids_are_all_there():
 
 
 @pytest.mark.parametrize("study,label,overrides", POINTS, ids=[p[1] for p in POINTS])
-def test_point_resolves_to_the_scaled_paper_cell(study, label, overrides):
+def test_point_resolves_to_the_paper_cell(study, label, overrides):
     mod = _studies()
     cfg = resolve(file=mod.BASE, overrides=overrides)
     v = cfg.values
@@ -42,8 +42,11 @@ def test_point_resolves_to_the_scaled_paper_cell(study, label, overrides):
     box = cell_box(v["fibres.count"], 25, 0.1, 0.019, phi, v["cell.aspect"], 2.5)
     # Lx = 1.2 fibre lengths as in the paper's cell: aligned fibres clear their own image
     assert box[0] == pytest.approx(3.0, rel=2e-3) and box[1] == pytest.approx(box[2])
-    # the stated speed choices keep the step at or below the stability limits
-    assert model.dt <= 0.75 * min(model.timestep.limits.values()) * (1 + 1e-9)
+    # the paper's cross-section (0.54 L), not a pencil; A in mN; the step within the limits
+    assert box[1] == pytest.approx(1.34, rel=0.01) and v["fibres.count"] == 1000
+    assert model.dt <= 0.5 * min(model.timestep.limits.values()) * (1 + 1e-9)
+    if "contact.A" in overrides:
+        assert overrides["contact.A"].endswith(" mN")
     if "flow.ramp_time" in overrides:
         rates = [ph["rate"] for ph in model.phases()]
         assert rates[0] == 0.0 and rates[-1] == pytest.approx(16.65) and np.all(np.diff(rates) > 0)

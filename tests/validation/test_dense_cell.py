@@ -1,0 +1,49 @@
+"""Fibres never pass through each other in the dense sheared cell (the hard case two-fibre tests
+cannot see): the paper-proportioned cell at the smallest A the paper names, read in mN, keeps
+every centre-line distance, between fibres and to their own Lees-Edwards images, at >= 0.8 D at
+every output; the same cell at the micronewton reading trips the run's warning."""
+
+import json
+
+import pandas as pd
+import pytest
+
+from conftest import make_cfg, run_sim
+from fibrelammps.engine import CONTACT_COLUMNS
+
+# the default couette cell: 60 fibres of 0.6 mm at 30 wt%, 0.72 x 0.33 x 0.33 mm (cross-section 0.55 L)
+CELL = dict(fibres__count=60, fibres__length="0.6 mm", run__output_interval="0.005 s", breakage__model="none")
+
+
+def test_paper_cell_proportions():
+    from fibrelammps.engine import scene_model
+    from fibrelammps.scenes import SCENES
+    import numpy as np
+
+    cfg = make_cfg("couette", **CELL)
+    box = SCENES["couette"].build(cfg, scene_model(cfg), np.random.default_rng(1)).box
+    assert box[0] == pytest.approx(1.2 * 0.6) and 0.5 * 0.6 <= box[1] == box[2] <= 0.6 * 0.6
+
+
+def test_contacts_hold_at_the_smallest_paper_A(tmp_path):
+    cfg = make_cfg("couette", contact__A="250 mN", run__duration="0.1 s", **CELL)  # 1.7 strain units
+    sim, out, summary = run_sim(cfg, tmp_path / "hold")
+    c = pd.read_csv(out / "contacts.csv")
+    assert list(c.columns) == list(CONTACT_COLUMNS)
+    assert len(c) == 21 and c.time_s.iloc[-1] == pytest.approx(0.1)
+    assert (c.min_between_D >= 0.8).all() and (c.min_image_D >= 0.8).all()
+    assert (c["n_pairs_below_0.9D"] == 0).all()
+    assert summary["contacts"]["min_between_D"] == pytest.approx(c.min_between_D.min())
+    assert not any("do not hold" in m for m in summary["messages"])
+    assert summary["max_bond_strain"] < 0.03  # bonds stay a few per cent at most
+    assert summary["status"] == "complete"
+
+
+def test_a_too_weak_A_trips_the_warning(tmp_path):
+    cfg = make_cfg("couette", contact__A="250 uN", run__duration="0.05 s", **CELL)
+    with pytest.warns(UserWarning, match=r"contacts do not hold.*raise contact\.A \(now 250 uN\)"):
+        sim, out, summary = run_sim(cfg, tmp_path / "leak")
+    c = pd.read_csv(out / "contacts.csv")
+    assert (c["n_pairs_below_0.5D"] > 0).any() and c.min_between_D.min() < 0.5
+    assert summary["contacts"]["max_pairs_below_0.5D"] > 0
+    assert any("do not hold" in m for m in json.loads((out / "summary.json").read_text())["messages"])
