@@ -2,7 +2,7 @@
 // segments of bead chains (paper eq. 13-15). See README.md in this folder for the syntax,
 // the physics, the cutoff rules and the assumptions.
 //
-//   pair_style fibre/contact A B D mu_f d_cut l_max [vreg V] [zeta Z] [ext E]
+//   pair_style fibre/contact A B D mu_f d_cut l_max [vreg V] [zeta Z] [ext E] [shift yes|no]
 //   pair_coeff * *
 //
 // Geometry. Beads are segment centres; the centre line of a fibre is the polyline through
@@ -21,6 +21,7 @@
 //
 // Force. For two pieces at shortest centre-line distance d < d_cut:
 //   F_N = A exp(-B (2 d / D - 2)) n       (n from the partner's closest point to ours)
+//         (shift yes: A [exp(-B (2 d / D - 2)) - exp(-B (2 d_cut / D - 2))], no step at d_cut)
 //   F_T = mu_f |F_N| du_t / sqrt(|du_t|^2 + vreg^2)
 //         (with zeta Z: vreg raised per contact to 2 mu_f |F_N| (g_i + g_j), g = ((1-w)^2+w^2)/Z,
 //          so that the explicit friction update does not chatter)
@@ -28,7 +29,8 @@
 // (bead velocities interpolated along each segment plus the affine box-deformation flow).
 // A force F at parameter w of segment k goes (1-w) F to bead k and w F to bead k+1 (lever rule,
 // exact total force and torque x(w) x F for any w, also outside [0,1]).
-// Energy (normal part only): E = A D/(2B) [exp(-B(2d/D-2)) - exp(-B(2 d_cut/D-2))].
+// Energy (normal part only): E = A D/(2B) [exp(-B(2d/D-2)) - exp(-B(2 d_cut/D-2))]
+// (shift yes: minus A exp(-B(2 d_cut/D-2)) (d_cut - d)), the exact integral of F_N to d_cut.
 
 #include "atom.h"
 #include "comm.h"
@@ -179,7 +181,7 @@ class PairFibreContact : public Pair {
     if (narg < 6)
       error->all(FLERR,
                  "Illegal pair_style fibre/contact command: expected A B D mu_f d_cut l_max "
-                 "[vreg V] [zeta Z] [ext E]");
+                 "[vreg V] [zeta Z] [ext E] [shift yes|no]");
     A = utils::numeric(FLERR, arg[0], false, lmp);
     B = utils::numeric(FLERR, arg[1], false, lmp);
     D = utils::numeric(FLERR, arg[2], false, lmp);
@@ -189,6 +191,7 @@ class PairFibreContact : public Pair {
     vreg_user = -1.0;
     zeta_stab = -1.0;
     ext = 0.5;
+    shift_force = false;
     for (int iarg = 6; iarg < narg; iarg += 2) {
       if (iarg + 1 >= narg)
         error->all(FLERR, "Illegal pair_style fibre/contact: keyword {} needs a value", arg[iarg]);
@@ -202,8 +205,10 @@ class PairFibreContact : public Pair {
         ext = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
         if (ext < 0.0 || ext > 1.0)
           error->all(FLERR, "pair fibre/contact: ext must be in [0, 1]");
+      } else if (strcmp(arg[iarg], "shift") == 0) {
+        shift_force = utils::logical(FLERR, arg[iarg + 1], false, lmp) == 1;
       } else {
-        error->all(FLERR, "Illegal pair_style fibre/contact keyword {}: vreg, zeta or ext",
+        error->all(FLERR, "Illegal pair_style fibre/contact keyword {}: vreg, zeta, ext or shift",
                    arg[iarg]);
       }
     }
@@ -215,6 +220,8 @@ class PairFibreContact : public Pair {
     if (l_max <= 0.0) error->all(FLERR, "pair fibre/contact: l_max must be > 0");
     // no point of an owned piece is farther than one bond from its owner (ext <= 1)
     cut_bead = 2.0 * l_max + d_cut;
+    // shift yes: F = A (exp(...) - exp_cut), continuous at d_cut (no force step there)
+    ex_cut = shift_force ? exp(-B * (2.0 * d_cut / D - 2.0)) : 0.0;
     e_shift = A * D / (2.0 * B) * exp(-B * (2.0 * d_cut / D - 2.0));
   }
 
@@ -413,7 +420,7 @@ class PairFibreContact : public Pair {
         unit_normal(del, d, pi, pj, li, lj, n);
 
         double ex = exp(-B * (two_over_D * d - 2.0));
-        double fn = A * ex;
+        double fn = A * (ex - ex_cut);
         double F[3] = {fn * n[0], fn * n[1], fn * n[2]};    // force on i's piece
 
         if (friction && fn > 0.0) {
@@ -461,7 +468,8 @@ class PairFibreContact : public Pair {
         }
 
         if (evflag) {
-          double evdwl = eflag ? e_pref * ex - e_shift : 0.0;
+          // the exact integral of the force from d to d_cut
+          double evdwl = eflag ? e_pref * ex - e_shift - A * ex_cut * (d_cut - d) : 0.0;
           tally(loi, segi ? hii : -1, loj, segj ? hij : -1, evdwl, fi_lo, fi_hi, fj_lo, fj_hi, x);
         }
       }
@@ -496,7 +504,8 @@ class PairFibreContact : public Pair {
   double A = 0.0, B = 1.0, D = 1.0, mu_f = 0.0, d_cut = 1.0, l_max = 1.0;
   double vreg_user, vreg, ext = 0.5;
   double zeta_stab = -1.0;    // bead drag for the friction stabilisation (off if <= 0)
-  double cut_bead = 1.0, e_shift = 0.0, small_len2 = 0.0;
+  double cut_bead = 1.0, e_shift = 0.0, small_len2 = 0.0, ex_cut = 0.0;
+  bool shift_force = false;
   int seg_index;
 
   int nmax;

@@ -10,6 +10,7 @@ Units: LAMMPS ``units lj`` read as g-mm-s (lengths mm, time s, force uN).
 from __future__ import annotations
 
 import itertools
+import math
 import os
 import shutil
 import subprocess
@@ -908,6 +909,38 @@ def test_energy_finite_difference(tmp_path, plugin_so):
     lm.close()
     _, er = reference(sysm, A=500.0, d_cut=dc)
     assert e0 == pytest.approx(er, rel=1e-9)
+
+
+@pytest.mark.parametrize("shift", ["no", "yes"])
+def test_shifted_force_is_continuous_at_the_cutoff(tmp_path, plugin_so, shift):
+    """Two spheres (one-bead fragments) at distances across the cutoff: eq. 14, minus F(d_cut) with
+    shift yes (then no step at d_cut), and the energy its exact integral (finite differences)."""
+    A, B, dc = 5e5, 2.0, 2.5 * D
+    box = Box(1.0, 1.0, 1.0)
+    e_cut = math.exp(-B * (2 * dc / D - 2))
+    fxs = []
+    for d in (0.9 * D, 1.3 * D, 2.0 * D, dc * (1 - 1e-9), dc * (1 + 1e-9)):
+        sysm = chains([np.array([[0.3, 0.5, 0.5]]), np.array([[0.3 + d, 0.5, 0.5]])], box)
+        lm = Lmp(tmp_path, sysm, plugin_so, pair=pair_args(A=A, d_cut=dc, extra=f"shift {shift}"), d_cut=dc,
+                 name=f"s{shift}{d:.6g}")
+        lm.run0()
+        fx = lm.forces()[1, 0]
+        fxs.append(fx)
+        e, _ = lm.energy()
+        ex = math.exp(-B * (2 * d / D - 2))
+        expect = 0.0 if d >= dc else A * (ex - (e_cut if shift == "yes" else 0.0))
+        assert fx == pytest.approx(expect, rel=1e-9, abs=1e-9 * A)
+        if d < dc:
+            # E(d) = integral of F from d to d_cut
+            if shift == "yes":
+                e_ref = A * D / (2 * B) * (ex - e_cut) - A * e_cut * (dc - d)
+            else:
+                e_ref = A * D / (2 * B) * (ex - e_cut)
+            assert e == pytest.approx(e_ref, rel=1e-9)
+        lm.close()
+    # the step across the cutoff: F(d_cut) (1.2 mN here) without the shift, none with it
+    step = fxs[3] - fxs[4]
+    assert step == pytest.approx(A * e_cut, rel=1e-6) if shift == "no" else abs(step) < 1e-6 * A
 
 
 # ---------------------------------------------------------------------------------------------

@@ -63,6 +63,27 @@ def test_an_isolated_kink_reads_R_equals_l_over_alpha(alpha):
             assert k in bonds[rows[0]] and list(bonds[rows[0]]) == [k - 1, k]  # equal neighbours: lower bond
 
 
+@pytest.mark.parametrize("alpha", [0.25, 0.6])
+def test_a_held_kink_breaks_in_a_run_exactly_past_its_radius(tmp_path, alpha):
+    """In a run: 7-bead fibres held still with one kink of angle alpha at bead 3 break there at the
+    first check when R_c = 1.01 l/alpha, never when R_c = 0.99 l/alpha (R = l/alpha, not 2l/alpha)."""
+    n_fib, n, k = 6, 7, 3
+    chains = [_kinked_chain(n, k, alpha) + [0.2, 0.2 + 0.2 * f, 0.3] for f in range(n_fib)]
+    topo = Topology.from_chains(chains, np.array([1.5, 0.2 + 0.2 * n_fib, 0.6]), 1e-7)
+    for factor, expected in ((1.01, n_fib), (0.99, 0)):
+        cfg = make_cfg("single-fibre", fibres__length="0.7 mm", flow__shear_rate="0 1/s", hydro__rotational_friction=False,
+                       breakage__model="critical", breakage__critical_radius=f"{1e3 * factor * L_SEG / alpha!r} um",
+                       run__timestep="1e-5 s", run__duration="0.002 s", run__output_interval="0.001 s")
+        _, out, summary = run_sim(cfg, tmp_path / f"k{factor}", topology=topo,
+                                  extra_commands=["fix hold all setforce 0.0 0.0 0.0"])
+        breaks = pd.read_csv(out / "breaks.csv")
+        assert len(breaks) == expected
+        if expected:
+            assert np.all((breaks.joint_atom - 1) % n == k) and np.all(breaks.atom_b == breaks.joint_atom)
+            assert breaks.radius_um.to_numpy() == pytest.approx(1e3 * L_SEG / alpha, rel=1e-5)  # 6 digits written
+            assert breaks.time_s.max() <= 0.001 / 4 + 1e-12  # the first check
+
+
 def test_the_cut_goes_toward_the_more_bent_neighbour_and_spares_its_neighbours():
     n = 9
     x = _kinked_chain(n, 4, 0.6, second=(5, 0.3))  # bead 4 bent 0.6 rad, bead 5 bent 0.3 rad

@@ -19,7 +19,8 @@ def _crossing(tmp_path, name, drive, stabilised=True, steps=600):
     """A 4-bead fibre along z lies across a held one-segment fragment along x (two beads: one piece,
     so the contact never passes a joint of the lower body), pressed down by LOAD and pulled along x by
     ``drive`` (uN in all); returns (dt, zeta, per-step x velocity of the upper fibre, mm/s)."""
-    d0 = D * (1 + math.log(A / LOAD) / 4)  # where eq. 14 balances the load
+    e_cut = 1 / 400  # contact.cutoff: the force is shifted by A e_cut
+    d0 = D * (1 + math.log(A / (LOAD + A * e_cut)) / 4)  # where the (shifted) eq. 14 balances the load
     lower = np.column_stack([0.4 + L_SEG * np.arange(2), np.full(2, 0.5), np.full(2, 0.5)])
     # the crossing lies mid-segment on both fibres (one segment pair, lever weights 1/2)
     # (the upper fibre is centred on it: no torque)
@@ -40,7 +41,7 @@ def _crossing(tmp_path, name, drive, stabilised=True, steps=600):
              "compute vup upper reduce ave vx", "variable vup equal c_vup",
              'fix vlog all print 1 "${vup}" file vx.txt screen no']
     if not stabilised:  # the same contact without the per-contact regularisation (the old template)
-        extra += [f"pair_style fibre/contact {A!r} 2.0 {D!r} {MU!r} {D * (1 + math.log(1 / 2.5e-3) / 4)!r} 0.11 ext {0.5 - D / (2 * L_SEG)!r}",
+        extra += [f"pair_style fibre/contact {A!r} 2.0 {D!r} {MU!r} {D * (1 + math.log(1 / 2.5e-3) / 4)!r} 0.11 ext {0.5 - D / (2 * L_SEG)!r} shift yes",
                   "pair_coeff * *"]
     sim, out, _ = run_sim(cfg, tmp_path / name, topology=topo, extra_commands=extra)
     v = np.loadtxt(out / "vx.txt", comments="#")
