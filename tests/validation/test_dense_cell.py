@@ -12,7 +12,10 @@ from conftest import make_cfg, run_sim
 from fibrelammps.engine import CONTACT_COLUMNS
 
 # the default couette cell: 60 fibres of 0.6 mm at 30 wt%, 0.72 x 0.33 x 0.33 mm (cross-section 0.55 L)
-CELL = dict(fibres__count=60, fibres__length="0.6 mm", run__output_interval="0.005 s", breakage__model="none")
+CELL = dict(fibres__count=60, fibres__length="0.6 mm", run__output_interval="0.005 s")
+# as the paper study uses it: critical breakage at 200 um and a stepwise ramp (scaled to the run)
+STUDY = dict(breakage__model="critical", breakage__critical_radius="200 um", flow__ramp_time="0.05 s",
+             flow__ramp_steps=5)
 
 
 def test_paper_cell_proportions():
@@ -25,9 +28,10 @@ def test_paper_cell_proportions():
     assert box[0] == pytest.approx(1.2 * 0.6) and 0.5 * 0.6 <= box[1] == box[2] <= 0.6 * 0.6
 
 
-def test_contacts_hold_at_the_smallest_paper_A(tmp_path):
-    cfg = make_cfg("couette", contact__A="250 mN", run__duration="0.1 s", **CELL)  # 1.7 strain units
-    sim, out, summary = run_sim(cfg, tmp_path / "hold")
+@pytest.mark.parametrize("study", [False, True], ids=["sheared", "ramp+breakage"])
+def test_contacts_hold_at_the_smallest_paper_A(tmp_path, study):
+    cfg = make_cfg("couette", contact__A="250 mN", run__duration="0.1 s", **CELL, **(STUDY if study else {}))
+    sim, out, summary = run_sim(cfg, tmp_path / "hold")  # 0.1 s: 1.7 strain units at full rate
     c = pd.read_csv(out / "contacts.csv")
     assert list(c.columns) == list(CONTACT_COLUMNS)
     assert len(c) == 21 and c.time_s.iloc[-1] == pytest.approx(0.1)
@@ -37,10 +41,12 @@ def test_contacts_hold_at_the_smallest_paper_A(tmp_path):
     assert not any("do not hold" in m for m in summary["messages"])
     assert summary["max_bond_strain"] < 0.03  # bonds stay a few per cent at most
     assert summary["status"] == "complete"
+    if study:  # joints past 200 um break, and the fragments (new bodies, tips at d = D) hold too
+        assert summary["n_breaks"] > 0
 
 
 def test_a_too_weak_A_trips_the_warning(tmp_path):
-    cfg = make_cfg("couette", contact__A="250 uN", run__duration="0.05 s", **CELL)
+    cfg = make_cfg("couette", contact__A="250 uN", run__duration="0.05 s", breakage__model="none", **CELL)
     with pytest.warns(UserWarning, match=r"contacts do not hold.*raise contact\.A \(now 250 uN\)"):
         sim, out, summary = run_sim(cfg, tmp_path / "leak")
     c = pd.read_csv(out / "contacts.csv")
