@@ -118,6 +118,8 @@ class Simulation:
         self.state.angles = self.topology.angles.copy()
         self.state.strengths = self.model.breakage.strengths(self.topology.n_atoms, self.state.rng)
         self.state.messages += self.model.timestep.warnings
+        self._contact = self.scene.contact_parameters(cfg, self.model)  # None: no contacts to census
+        self._contacts_fh = None
         self.lmp = None
         self._rotfric: RotationalFrictionForce | None = None
         self._tag_index = None
@@ -266,12 +268,10 @@ class Simulation:
         root = self.rundir.rank == 0
         lengths_fh = open(folder / "lengths.csv" if root else os.devnull, "w")
         lengths_fh.write("time_s,n_fibres,Ln_mm,Lw_mm\n")
-        contact = self.scene.contact_parameters(self.cfg, m)
         contacts_fh = None
-        if contact is not None:
+        if self._contact is not None:
             contacts_fh = open(folder / "contacts.csv" if root else os.devnull, "w")
             contacts_fh.write(",".join(CONTACT_COLUMNS) + "\n")
-        self._contact = contact
         self._contacts_fh = contacts_fh
         breaks_fh = None
         if m.breakage.active:
@@ -439,7 +439,7 @@ class Simulation:
         if self.rundir.rank != 0:
             return
         cen = contact_census(x, self.state.bonds, self._box(), diameter=c["D"], A=c["A"], B=c["B"],
-                             d_cut=c["d_cut"], zeta=self.model.drag.zeta, ext=c["ext"])
+                             d_cut=c["d_cut"], zeta=self.model.drag.zeta, ext=c["ext"], shift=c["shift"])
         row = dict(zip(CONTACT_COLUMNS, (t, cen.min_between_D, cen.min_image_D, cen.n_below_0p9, cen.n_below_0p5,
                                          cen.n_contacts, cen.max_pair_force_uN, cen.contact_dt_limit_s)))
         self.state.contact_rows.append(row)

@@ -158,8 +158,8 @@ class Breakage:
         l = self.segment_length
         if self.per_check:
             with np.errstate(divide="ignore"):
-                radius = np.where(alpha > 0, l / np.maximum(alpha, 1e-300), np.inf)
-            p = np.where(alpha > 0, broken_fraction(np.minimum(radius, 1e300), self.min_radius, self.max_radius, self.m), 0.0)
+                radius = l / alpha  # inf at straight joints and ends, where eq. 17 gives 0
+            p = broken_fraction(radius, self.min_radius, self.max_radius, self.m)
             hit = rng.uniform(0.0, 1.0, n) < p
             excess = alpha * self.max_radius / l
         else:

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .geometry import segment_distance
+from .hydro import minimum_image
 
 
 def box_matrix(box: tuple) -> np.ndarray:
@@ -75,15 +76,10 @@ def body_pieces(x: np.ndarray, bonds: np.ndarray, box: tuple, ext: float) -> Pie
     if np.any(b[:, 1] - b[:, 0] != 1):
         raise ValueError("bonds must join consecutive beads (tags along each fibre)")
     raw = x[b[:, 1]] - x[b[:, 0]]
-    # minimum image of each bond and the lattice jump it makes: v = raw + H m
-    m = -np.rint(raw @ Hinv.T)
-    v = raw + m @ H.T
-    for _ in range(2):  # tilted boxes: refine to the true minimum image
-        cand = [v + np.array(s) @ H.T for s in itertools.product((-1, 0, 1), repeat=3)]
-        best = np.argmin(np.stack([np.einsum("ij,ij->i", c, c) for c in cand]), axis=0)
-        shifts = np.array(list(itertools.product((-1, 0, 1), repeat=3)), dtype=float)[best]
-        v = v + shifts @ H.T
-        m = m + shifts
+    # minimum image of each bond (as the breakage check sees it) and the lattice jump it makes:
+    # v = raw + H m
+    v = minimum_image(raw, box)
+    m = np.rint((v - raw) @ Hinv.T)
     # image offsets along each chain: bead k+1 sits at x + H n in its chain's frame
     step = np.zeros((n, 3))
     step[b[:, 1]] = m
@@ -149,8 +145,9 @@ class ContactCensus:
         return min(self.min_between_D, self.min_image_D)
 
 
-def _image_shifts(reach: float, H: np.ndarray) -> list:
-    """Integer lattice shifts needed to see every image within ``reach`` of the cell."""
+def _image_shifts(reach: float, H: np.ndarray) -> tuple[list, list]:
+    """Integer lattice shifts needed to see every image within ``reach`` of the cell, and the
+    cell's widths (distances between opposite faces)."""
     vol = abs(np.linalg.det(H))
     a, b, c = H.T
     widths = [vol / np.linalg.norm(np.cross(b, c)), vol / np.linalg.norm(np.cross(c, a)),
@@ -160,7 +157,7 @@ def _image_shifts(reach: float, H: np.ndarray) -> list:
 
 
 def contact_census(x: np.ndarray, bonds: np.ndarray, box: tuple, *, diameter: float, A: float, B: float,
-                   d_cut: float, zeta: float, ext: float) -> ContactCensus:
+                   d_cut: float, zeta: float, ext: float, shift: bool = False) -> ContactCensus:
     """Census of the closest approaches (see the module docstring).
 
     Parameters
@@ -173,6 +170,8 @@ def contact_census(x: np.ndarray, bonds: np.ndarray, box: tuple, *, diameter: fl
         (xprd, yprd, zprd, xy, xz, yz), mm.
     diameter, A, B, d_cut : float
         D (mm), eq. 14's A (uN) and B, the contact cutoff (mm).
+    shift : bool
+        The force is shifted by F(d_cut) to vanish there (``pair_style fibre/contact ... shift yes``).
     zeta : float
         Drag per bead, uN s/mm.
     ext : float
@@ -192,19 +191,22 @@ def contact_census(x: np.ndarray, bonds: np.ndarray, box: tuple, *, diameter: fl
     shifts, widths = _image_shifts(reach, H)
     frac = mid_w @ Hinv.T
     margin = np.array([reach / w for w in widths])
-    pts, owner, shift_of = [], [], []
+    pts, owner, shift_of, positive = [], [], [], []
     for s in shifts:
+        first = s > tuple(-v for v in s)  # one of each pair of opposite shifts
         s = np.array(s, dtype=float)
         f = frac + s
         keep = np.all((f > -margin) & (f < 1.0 + margin), axis=1)
         pts.append(mid_w[keep] + s @ H.T)
         owner.append(np.nonzero(keep)[0])
         shift_of.append(np.repeat(s[None], keep.sum(), axis=0))
-    pts, owner, shift_of = np.concatenate(pts), np.concatenate(owner), np.concatenate(shift_of)
+        positive.append(np.full(keep.sum(), first))
+    pts, owner, shift_of, positive = (np.concatenate(a) for a in (pts, owner, shift_of, positive))
     pairs = cKDTree(mid_w).sparse_distance_matrix(cKDTree(pts), reach, output_type="ndarray")
     i, j = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
     p, s = owner[j], shift_of[j]
-    keep = (i < p) & (pairs["v"] <= half[i] + half[p] + search)
+    # each unordered pair once; a piece and its own image (i == p) once, for one sign of the shift
+    keep = ((i < p) | ((i == p) & positive[j])) & (pairs["v"] <= half[i] + half[p] + search)
     i, p, s = i[keep], p[keep], s[keep]
     # the relative lattice shift of p as seen from i, in the frame of their chain(s)
     rel = s - wrap[p] + wrap[i]
@@ -220,8 +222,10 @@ def contact_census(x: np.ndarray, bonds: np.ndarray, box: tuple, *, diameter: fl
     between = dD[~own_image & seen]
     image = dD[own_image & seen]
     close = d < d_cut
-    force = A * np.exp(-B * (2.0 * d[close] / diameter - 2.0))
-    k = 2.0 * B * force / diameter
+    ex = np.exp(-B * (2.0 * d[close] / diameter - 2.0))
+    ex_cut = math.exp(-B * (2.0 * d_cut / diameter - 2.0)) if shift else 0.0
+    force = A * (ex - ex_cut)
+    k = 2.0 * B * A * ex / diameter  # dF/dd, the same with or without the shift
     stiff = np.zeros(len(x))
     for piece, par in ((i[close], sa[close]), (p[close], sb[close])):
         w = pc.wlo[piece] + par * (pc.whi[piece] - pc.wlo[piece])

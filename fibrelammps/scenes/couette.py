@@ -101,7 +101,11 @@ class Couette(Scene):
         # end extensions so that the capsule (hemispherical caps of radius D/2) is N l long:
         # the tips of a freshly broken fibre then just touch (d = D) instead of overlapping
         ext = 0.5 - D / (2.0 * model.segment_length)
-        return {"A": A, "B": B, "D": D, "mu": v["contact.friction"], "d_cut": d_cut, "l_max": l_max, "ext": ext}
+        # the segment style's force is shifted to vanish at d_cut (no force step there); the
+        # bead reference (pair_style buck) is not
+        shift = v["contact.style"] == "segment"
+        return {"A": A, "B": B, "D": D, "mu": v["contact.friction"], "d_cut": d_cut, "l_max": l_max, "ext": ext,
+                "shift": shift}
 
     @staticmethod
     def buck_coefficients(A: float, B: float, D: float) -> tuple[float, float]:
@@ -138,7 +142,8 @@ class Couette(Scene):
             }
         return {
             "contact_style": "segment",
-            "contact": {k: f"{val:.10g}" for k, val in c.items()},
+            "contact": {k: f"{val:.10g}" for k, val in c.items() if k != "shift"},
+            "contact_shift": "yes" if c["shift"] else "no",
             # with friction: the per-contact regularisation that keeps the explicit Coulomb
             # force from flipping sign step by step (plugin README, Friction)
             "contact_zeta": f"{model.drag.zeta:.10g}" if c["mu"] > 0 else None,

@@ -103,6 +103,28 @@ def test_a_fibre_longer_than_the_cell_meets_its_own_image():
     assert c.min_between_D == math.inf  # chain neighbours never count; nothing else is near
 
 
+def test_a_one_segment_fragment_meets_its_own_image():
+    """A single piece (two beads) whose body nearly spans the cell along x touches its own image."""
+    body = L_SEG * (1 + 2 * EXT)  # centre-line length of a one-segment fragment: l + 2 ext l
+    lx = 2.05 * L_SEG  # the bond must stay under half the cell for its minimum image
+    box = (lx, 0.6, 0.6, 0.13, 0.0, 0.0)
+    x = np.array([[0.05, 0.3, 0.3], [0.05 + L_SEG, 0.3, 0.3]])
+    c = contact_census(x, np.array([[0, 1]]), box, diameter=D, A=250.0, B=B, d_cut=D_CUT, zeta=ZETA, ext=EXT)
+    assert c.min_image_D == pytest.approx((lx - body) / D, rel=1e-9) and c.n_contacts == 1
+    assert c.min_between_D == math.inf
+
+
+def test_shifted_force_is_reported_shifted_with_the_same_stiffness():
+    x = np.array([[0.2, 0.2, 0.2], [0.2 + 1.2 * D, 0.2, 0.2]])
+    kw = dict(diameter=D, A=5e4, B=B, d_cut=D_CUT, zeta=ZETA, ext=EXT)
+    box = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0)
+    plain = contact_census(x, np.zeros((0, 2), int), box, **kw)
+    shifted = contact_census(x, np.zeros((0, 2), int), box, shift=True, **kw)
+    e_cut = math.exp(-B * (2 * D_CUT / D - 2))
+    assert shifted.max_pair_force_uN == pytest.approx(plain.max_pair_force_uN - 5e4 * e_cut, rel=1e-12)
+    assert shifted.contact_dt_limit_s == pytest.approx(plain.contact_dt_limit_s, rel=1e-12)
+
+
 @pytest.mark.parametrize("d_over_D", [0.7, 1.0, 1.6])
 def test_step_limit_of_one_pair_is_the_exact_two_body_limit(d_over_D):
     """Two free spheres (one-bead fragments): the relative coordinate obeys zeta r' = -2 k r near
