@@ -25,7 +25,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def timing(log: Path) -> dict:
-    text = log.read_text()
+    return timing_text(log.read_text())
+
+
+def timing_text(text: str) -> dict:
+    """Loop time and the LAMMPS timing shares (%) of the first run in a log's text."""
     loop = float(re.search(r"Loop time of ([0-9.eE+-]+) on", text).group(1))
     shares = {}
     for name in ("Pair", "Bond", "Neigh", "Comm", "Modify"):

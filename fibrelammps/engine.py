@@ -142,6 +142,8 @@ class Simulation:
         names = ["angle_fibre_bend"] if self.model.bending.style == "exact" else []
         if self.rotfric_kind == "plugin":
             names.append("fix_fibre_rotfric")
+        if self.model.extras.get("integrator") == "implicit":
+            names.append("fix_fibre_implicit")
         return names + self.scene.plugins(self.cfg)
 
     def template_context(self) -> dict:
@@ -163,6 +165,12 @@ class Simulation:
             "phases": [{"rate": f"{ph['rate']:.12g}", "steps": ph["steps"]} for ph in m.phases()],
             "seed": m.seed % 900000000 + 1,
             "zeta": f"{m.drag.zeta:.12g}",
+            "integrator": m.extras.get("integrator", "explicit"),
+            # the implicit fix decides the rebuilds itself (shear-aware check)
+            "neigh_modify": ("delay 0 every 1000000000 check no" if m.extras.get("integrator") == "implicit"
+                             else "delay 0 every 1 check yes"),
+            "bend_K": f"{m.bending.K:.12g}",
+            "implicit_tol": f"{m.extras.get('implicit_tolerance', 1e-6):.6g}",
             "rotational_friction": self.rotfric_kind or "none",
             "output_every": m.output_every,
             "dt": f"{m.dt:.12g}",

@@ -112,6 +112,8 @@ class Model:
             "bond_spring_k_uN_per_mm": self.bonds.k,
             "timestep_s": self.dt,
             "timestep_limits_s": self.timestep.limits,
+            "integrator": self.extras.get("integrator", "explicit"),
+            "explicit_stability_limits_s": self.timestep.explicit_limits or None,
             "timestep_limiting": self.timestep.limiting,
             "timestep_safety": self.timestep.safety,
             "n_steps": self.n_steps,
@@ -152,13 +154,25 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
         limits["accuracy: G*dt"] = v["numerics.max_strain_per_step"] / G
     limits.update(extra_limits or {})
     user_dt = None if v["run.timestep"] == "auto" else to_model(v["run.timestep"])
-    plan = plan_timestep(limits, safety, user_dt)
     interval = to_model(v["run.output_interval"])
-    if user_dt is None and interval > plan.dt:
-        # a whole number of steps per output interval, without exceeding the derived step
-        plan.dt = interval / math.ceil(interval / plan.dt - 1e-9)
-    # bonds as stiff as the chosen margin allows (at least k_strain): stiffer is free
-    k = max(k_strain, zeta * safety / (2.0 * plan.dt)) if user_dt is None else max(k_strain, zeta / (4.0 * plan.dt))
+    if v["numerics.integrator"] == "implicit":
+        # stable for any stiffness: accuracy sets the step. The bond springs are at least
+        # those of the explicit scheme at its own step (so that both integrate the same
+        # equations where that is stiff enough), and at least 100 K/l^2: a joint's bending load
+        # K alpha/l then stretches its bonds by at most alpha/100 (they stand in for rods)
+        stiff = {name: lim for name, lim in limits.items() if not name.startswith("accuracy")}
+        plan = _whole_steps(plan_timestep({n: lim for n, lim in limits.items() if n not in stiff}, safety, user_dt),
+                            interval, user_dt)
+        plan.explicit_limits = stiff
+        k_explicit = zeta * safety / (2.0 * _whole_steps(plan_timestep(limits, safety), interval, None).dt)
+        k = max(k_strain, k_explicit, 100.0 * bending.K / l**2)
+    else:
+        plan = _whole_steps(plan_timestep(limits, safety, user_dt), interval, user_dt)
+        # bonds as stiff as the chosen margin allows (at least k_strain): stiffer is free
+        if user_dt is None:
+            k = max(k_strain, zeta * safety / (2.0 * plan.dt))
+        else:
+            k = max(k_strain, zeta / (4.0 * plan.dt))
     bonds = BondSprings(k=k, rest_length=l)
     return Model(
         viscosity=mu,
@@ -180,9 +194,18 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
         seed=int(v["run.seed"]),
         extras={"ramp_time": to_model(v["flow.ramp_time"]), "ramp_steps": int(v["flow.ramp_steps"]),
                 "check_tolerance": v["breakage.check_tolerance"],
+                "integrator": v["numerics.integrator"], "implicit_tolerance": v["numerics.implicit_tolerance"],
+                "contact_prune": None if v["numerics.contact_prune"] == "auto" else to_model(v["numerics.contact_prune"]),
                 "breakage_start": to_model(v["breakage.start_time"]),
                 "neighbor_skin": None if v["numerics.neighbor_skin"] == "auto" else to_model(v["numerics.neighbor_skin"])},
     )
+
+
+def _whole_steps(plan: TimestepPlan, interval: float, user_dt: float | None) -> TimestepPlan:
+    """A whole number of steps per output interval, without exceeding the derived step."""
+    if user_dt is None and interval > plan.dt:
+        plan.dt = interval / math.ceil(interval / plan.dt - 1e-9)
+    return plan
 
 
 def _breakage(v: dict, l: float) -> Breakage:

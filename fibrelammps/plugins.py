@@ -22,6 +22,7 @@ from ._lammps import lammps_include_dirs, lammps_version_info
 #: plugin name -> (folder under plugins/, style kind, style name)
 PLUGINS = {
     "angle_fibre_bend": ("angle_fibre_bend", "angle", "fibre/bend"),
+    "fix_fibre_implicit": ("fix_fibre_implicit", "fix", "fibre/implicit"),
     "fix_fibre_rotfric": ("fix_fibre_rotfric", "fix", "fibre/rotfric"),
     "pair_fibre_contact": ("pair_fibre_contact", "pair", "fibre/contact"),
 }

@@ -15,14 +15,17 @@ class TimestepPlan:
     dt: float = 0.0
     user_dt: float | None = None
     warnings: list = field(default_factory=list)
+    explicit_limits: dict = field(default_factory=dict)  # not binding (implicit step), s
 
     @property
     def limiting(self) -> str:
+        if not self.limits:  # e.g. the implicit step at rest: nothing limits it
+            return "user" if self.user_dt is not None else "none"
         return min(self.limits, key=self.limits.get)
 
     @property
     def stability_limit(self) -> float:
-        return min(v for k, v in self.limits.items() if not k.startswith("accuracy"))
+        return min((v for k, v in self.limits.items() if not k.startswith("accuracy")), default=math.inf)
 
 
 def plan_timestep(limits: dict, safety: float, user_dt: float | None = None) -> TimestepPlan:

@@ -144,6 +144,8 @@ class Couette(Scene):
             "contact_style": "segment",
             "contact": {k: f"{val:.10g}" for k, val in c.items() if k != "shift"},
             "contact_shift": "yes" if c["shift"] else "no",
+            # inner pair list margin (speed only; README of the plugin, Pair lists)
+            "contact_prune": f"{model.extras.get('contact_prune') if model.extras.get('contact_prune') is not None else 0.5 * c['D']:.10g}",
             # with friction: the per-contact regularisation that keeps the explicit Coulomb
             # force from flipping sign step by step (plugin README, Friction)
             "contact_zeta": f"{model.drag.zeta:.10g}" if c["mu"] > 0 else None,

@@ -3,6 +3,7 @@
 // the physics, the cutoff rules and the assumptions.
 //
 //   pair_style fibre/contact A B D mu_f d_cut l_max [vreg V] [zeta Z] [ext E] [shift yes|no]
+//                            [prune M]
 //   pair_coeff * *
 //
 // Geometry. Beads are segment centres; the centre line of a fibre is the polyline through
@@ -31,6 +32,18 @@
 // exact total force and torque x(w) x F for any w, also outside [0,1]).
 // Energy (normal part only): E = A D/(2B) [exp(-B(2d/D-2)) - exp(-B(2 d_cut/D-2))]
 // (shift yes: minus A exp(-B(2 d_cut/D-2)) (d_cut - d)), the exact integral of F_N to d_cut.
+//
+// Pair lists. The bead neighbour list (cutoff 2 l_max + d_cut + skin) holds ~40x more piece
+// pairs than interact. At each of its builds the style trims it to the pairs whose bounding
+// spheres can come within d_cut before the next build (the trimmed list). With prune M > 0 it
+// keeps, in addition, an inner list: the trimmed pairs whose exact piece distance is below
+// d_cut + M, rebuilt from the trimmed list whenever the motion since its build could have
+// closed a margin M (GROMACS' dynamic pruning). The motion is split into the affine map of
+// the box, H = h h_ref^-1 (which shrinks no distance r by more than |H - I| r), and each
+// bead's displacement from its affinely mapped reference position, delta; a point of a piece
+// (weights |1-w| + |w| <= 1 + 2 ext) moves by at most (1 + 2 ext) delta_max. The inner list is
+// rebuilt when 2 (1 + 2 ext) delta_max + |H - I|_F (d_cut + M) >= M, so under shear a uniform
+// flow does not trigger it. Each rank decides for its own pairs; no communication is needed.
 
 #include "atom.h"
 #include "comm.h"
@@ -48,6 +61,8 @@
 #include <cstring>
 #include <vector>
 
+#include "../common/fibre_affine.h"
+#include "../common/fibre_jacobian.h"
 #include "../common/fibre_plugin.h"
 
 using namespace LAMMPS_NS;
@@ -151,7 +166,7 @@ class PairFibreContact : public Pair {
     writedata = 0;
     manybody_flag = 0;
     centroidstressflag = CENTROID_NOTAVAIL;
-    nextra = 3;
+    nextra = 5;
     pvector = new double[nextra];
     for (int k = 0; k < nextra; k++) pvector[k] = 0.0;
     fwd = nullptr;
@@ -192,6 +207,7 @@ class PairFibreContact : public Pair {
     zeta_stab = -1.0;
     ext = 0.5;
     shift_force = false;
+    prune = 0.0;
     for (int iarg = 6; iarg < narg; iarg += 2) {
       if (iarg + 1 >= narg)
         error->all(FLERR, "Illegal pair_style fibre/contact: keyword {} needs a value", arg[iarg]);
@@ -207,8 +223,12 @@ class PairFibreContact : public Pair {
           error->all(FLERR, "pair fibre/contact: ext must be in [0, 1]");
       } else if (strcmp(arg[iarg], "shift") == 0) {
         shift_force = utils::logical(FLERR, arg[iarg + 1], false, lmp) == 1;
+      } else if (strcmp(arg[iarg], "prune") == 0) {
+        prune = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
+        if (prune < 0.0) error->all(FLERR, "pair fibre/contact: prune must be >= 0 (0 = off)");
       } else {
-        error->all(FLERR, "Illegal pair_style fibre/contact keyword {}: vreg, zeta, ext or shift",
+        error->all(FLERR,
+                   "Illegal pair_style fibre/contact keyword {}: vreg, zeta, ext, shift or prune",
                    arg[iarg]);
       }
     }
@@ -291,6 +311,7 @@ class PairFibreContact : public Pair {
     small_len2 = 1.0e-24 * l_max * l_max;
     partner_stamp = -1;    // rebuild the partner cache and the trimmed list on the next compute
     trim_stamp = -1;
+    inner_valid = false;
     neighbor->add_request(this, NeighConst::REQ_DEFAULT);
   }
 
@@ -330,8 +351,17 @@ class PairFibreContact : public Pair {
       stamp_before = -2;
     }
     if (trim_stamp != neighbor->ncalls || stamp_before != partner_stamp ||
-        (int) trim_start.size() != list->inum + 1)
+        (int) trim_start.size() != list->inum + 1) {
       build_trim(x, tag);
+      inner_valid = false;
+    }
+    // the pairs visited: the inner list when pruning, else the trimmed list
+    const int *pstart = trim_start.data(), *pj_all = trim_j.data();
+    if (prune > 0.0) {
+      if (!inner_valid || inner_stale(nall, x)) build_inner(nall, x);
+      pstart = inner_start.data();
+      pj_all = inner_j.data();
+    }
 
     const bool friction = mu_f > 0.0;
     // affine velocity difference du = M (X_a - X_b), M = hdot h^-1 (both upper triangular)
@@ -348,6 +378,10 @@ class PairFibreContact : public Pair {
 
     const Piece *P = pieces.data();
     const Line *Ln = lines.data();
+    // linearised normal forces for fix fibre/implicit (kept from this call to the next)
+    const bool want_jac = jac.enabled != 0;
+    if (want_jac) jac.links.clear();
+    const double k_pref = A * 2.0 * B / D;
 
     for (int ii = 0; ii < inum; ii++) {
       int i = ilist[ii];
@@ -361,8 +395,8 @@ class PairFibreContact : public Pair {
       const int loi = pi.lo, hii = pi.hi;
       const double cix = pi.c[0], ciy = pi.c[1], ciz = pi.c[2];
       const double radi = pi.rad + d_cut;
-      const int *jlist = trim_j.data() + trim_start[ii];
-      const int jnum = trim_start[ii + 1] - trim_start[ii];
+      const int *jlist = pj_all + pstart[ii];
+      const int jnum = pstart[ii + 1] - pstart[ii];
 
       for (int jj = 0; jj < jnum; jj++) {
         int j = jlist[jj];
@@ -422,6 +456,23 @@ class PairFibreContact : public Pair {
         double ex = exp(-B * (two_over_D * d - 2.0));
         double fn = A * (ex - ex_cut);
         double F[3] = {fn * n[0], fn * n[1], fn * n[2]};    // force on i's piece
+        if (want_jac) {
+          FibreContactLink lk;
+          lk.a[0] = loi;
+          lk.c[0] = segi ? 1.0 - wi : 1.0;
+          lk.a[1] = segi ? hii : -1;
+          lk.c[1] = segi ? wi : 0.0;
+          lk.a[2] = loj;
+          lk.c[2] = segj ? -(1.0 - wj) : -1.0;
+          lk.a[3] = segj ? hij : -1;
+          lk.c[3] = segj ? -wj : 0.0;
+          for (int k = 0; k < 3; k++) {
+            lk.n[k] = n[k];
+            lk.del[k] = del[k];
+          }
+          lk.k = k_pref * ex;
+          jac.links.push_back(lk);
+        }
 
         if (friction && fn > 0.0) {
           double du[3];
@@ -478,6 +529,8 @@ class PairFibreContact : public Pair {
     pvector[0] = ncontact;
     pvector[1] = noverlap;
     pvector[2] = overlap_sum;
+    pvector[3] = (double) (prune > 0.0 ? inner_j.size() : trim_j.size());
+    pvector[4] = (double) inner_builds;
 
     if (vflag_fdotr) virial_fdotr_compute();
   }
@@ -487,6 +540,8 @@ class PairFibreContact : public Pair {
     double bytes = Pair::memory_usage();
     bytes += (double) nmax * (2 * sizeof(int) + sizeof(Piece) + sizeof(Line));
     bytes += (double) (trim_start.capacity() + trim_j.capacity()) * sizeof(int);
+    bytes += (double) (inner_start.capacity() + inner_j.capacity()) * sizeof(int);
+    bytes += (double) xref.capacity() * sizeof(double);
     return bytes;
   }
 
@@ -497,6 +552,8 @@ class PairFibreContact : public Pair {
     if (strcmp(str, "d_cut") == 0) return (void *) &d_cut;
     if (strcmp(str, "vreg") == 0) return (void *) &vreg;
     if (strcmp(str, "ext") == 0) return (void *) &ext;
+    if (strcmp(str, "prune") == 0) return (void *) &prune;
+    if (strcmp(str, "jacobian") == 0) return (void *) &jac;
     return nullptr;
   }
 
@@ -506,6 +563,8 @@ class PairFibreContact : public Pair {
   double zeta_stab = -1.0;    // bead drag for the friction stabilisation (off if <= 0)
   double cut_bead = 1.0, e_shift = 0.0, small_len2 = 0.0, ex_cut = 0.0;
   bool shift_force = false;
+  double prune = 0.0;    // inner-list margin M (0: visit the trimmed list)
+  FibreContactJacobian jac;    // filled when fix fibre/implicit asks for it
   int seg_index;
 
   int nmax;
@@ -517,6 +576,13 @@ class PairFibreContact : public Pair {
   // the neighbour list
   std::vector<int> trim_start, trim_j;
   bigint trim_stamp = -1;
+  // inner list (CSR like the trimmed list, a subsequence of it, so the force sums keep their
+  // order) and the reference state it was built at: positions of all atoms, box h and origin
+  std::vector<int> inner_start, inner_j;
+  std::vector<double> xref;
+  double href[6] = {1.0, 1.0, 1.0, 0.0, 0.0, 0.0}, lo_ref[3] = {0.0, 0.0, 0.0};
+  bool inner_valid = false;
+  bigint inner_builds = 0;
   bigint partner_stamp;
   int partner_nall;
 
@@ -729,6 +795,69 @@ class PairFibreContact : public Pair {
     trim_stamp = neighbor->ncalls;
   }
 
+  // Keep the trimmed pairs whose exact piece distance is below d_cut + prune; remember the
+  // positions and the box they were judged at.
+  void build_inner(int nall, double **x)
+  {
+    const int inum = list->inum;
+    const double reach = d_cut + prune, reach_sq = reach * reach;
+    const Piece *P = pieces.data();
+    const Line *Ln = lines.data();
+    inner_start.resize(inum + 1);
+    inner_j.clear();
+    for (int ii = 0; ii < inum; ii++) {
+      inner_start[ii] = (int) inner_j.size();
+      const int i = list->ilist[ii];
+      const Piece &pi = P[i];
+      for (int jj = trim_start[ii]; jj < trim_start[ii + 1]; jj++) {
+        const int j = trim_j[jj];
+        const Piece &pj = P[j];
+        // the bounding spheres give a lower bound of the distance: skip the exact one
+        double cx = pi.c[0] - pj.c[0], cy = pi.c[1] - pj.c[1], cz = pi.c[2] - pj.c[2];
+        double rr = pi.rad + pj.rad + reach;
+        if (cx * cx + cy * cy + cz * cz >= rr * rr) continue;
+        double s, t;
+        closest_params(Ln[i].p0, Ln[i].u, Ln[j].p0, Ln[j].u, small_len2, s, t);
+        double del[3];
+        for (int k = 0; k < 3; k++)
+          del[k] = Ln[i].p0[k] + s * Ln[i].u[k] - Ln[j].p0[k] - t * Ln[j].u[k];
+        if (dot3(del, del) < reach_sq) inner_j.push_back(j);
+      }
+    }
+    inner_start[inum] = (int) inner_j.size();
+    xref.resize(3 * (size_t) nall);
+    for (int a = 0; a < nall; a++)
+      for (int k = 0; k < 3; k++) xref[3 * a + k] = x[a][k];
+    for (int k = 0; k < 6; k++) href[k] = domain->h[k];
+    for (int k = 0; k < 3; k++) lo_ref[k] = domain->boxlo[k];
+    inner_valid = true;
+    inner_builds++;
+  }
+
+  // Could a pair left out of the inner list have come within d_cut since its build?
+  bool inner_stale(int nall, double **x)
+  {
+    if ((int) xref.size() != 3 * nall) return true;
+    double H[3][3];
+    fibre_affine_map(domain->h, href, H);
+    const double eps = fibre_affine_strain(H);
+    const double reach = d_cut + prune;
+    if (eps * reach >= prune) return true;
+    // the largest bead displacement allowed for the rest of the margin
+    const double dmax = (prune - eps * reach) / (2.0 * (1.0 + 2.0 * ext));
+    const double dmax_sq = dmax * dmax;
+    const double *lo = domain->boxlo;
+    for (int i = 0; i < nall; i++) {
+      const double p0 = xref[3 * i] - lo_ref[0], p1 = xref[3 * i + 1] - lo_ref[1],
+                   p2 = xref[3 * i + 2] - lo_ref[2];
+      const double d0 = x[i][0] - lo[0] - (H[0][0] * p0 + H[0][1] * p1 + H[0][2] * p2);
+      const double d1 = x[i][1] - lo[1] - (H[1][1] * p1 + H[1][2] * p2);
+      const double d2 = x[i][2] - lo[2] - H[2][2] * p2;
+      if (d0 * d0 + d1 * d1 + d2 * d2 >= dmax_sq) return true;
+    }
+    return false;
+  }
+
   void check_length(int a, tagint *tag)
   {
     const Piece &pc = pieces[a];
@@ -741,21 +870,7 @@ class PairFibreContact : public Pair {
                  tag[pc.lo], tag[pc.hi], len, l_max);
   }
 
-  void affine_matrix(double M[3][3])
-  {
-    const double *hr = domain->h_rate;
-    const double *hi = domain->h_inv;
-    // hdot = [[hr0, hr5, hr4], [0, hr1, hr3], [0, 0, hr2]]
-    // hinv = [[hi0, hi5, hi4], [0, hi1, hi3], [0, 0, hi2]]
-    double Hd[3][3] = {{hr[0], hr[5], hr[4]}, {0.0, hr[1], hr[3]}, {0.0, 0.0, hr[2]}};
-    double Hi[3][3] = {{hi[0], hi[5], hi[4]}, {0.0, hi[1], hi[3]}, {0.0, 0.0, hi[2]}};
-    for (int r = 0; r < 3; r++)
-      for (int c = 0; c < 3; c++) {
-        double sum = 0.0;
-        for (int k = 0; k < 3; k++) sum += Hd[r][k] * Hi[k][c];
-        M[r][c] = sum;
-      }
-  }
+  void affine_matrix(double M[3][3]) { fibre_affine_rate(domain->h_rate, domain->h_inv, M); }
 
   // unit vector along del (from the partner's closest point to ours); when the centre lines
   // touch (d ~ 0) fall back to the centre-to-centre direction, then to the common normal.

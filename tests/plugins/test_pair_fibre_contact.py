@@ -1391,3 +1391,56 @@ def test_sheared_fibres_with_friction(tmp_path, plugin_so, theta, stab):
           f"after {r['steps']} steps")
     assert r["passed"], r
     assert 0.8 * D <= r["dmin"] < 2.5 * D, r
+
+
+# ---------------------------------------------------------------------------------------------
+# 6. the pruned inner list (prune M) visits every pair that interacts
+
+
+def _pair_set(sysm, reach):
+    """(piece p, piece q) pairs with some periodic image closer than ``reach``."""
+    _, _, con = reference(sysm, A=1.0, d_cut=reach, want_pairs=True)
+    return {(c["p"], c["q"]) for c in con}
+
+
+@pytest.mark.parametrize("rate,margin", [(0.0, 0.2 * D), (150.0, 0.2 * D), (150.0, 2.0 * D), (600.0, 0.5 * D)])
+def test_pruned_list_gives_the_same_trajectory(tmp_path, plugin_so, rate, margin):
+    """Sheared overdamped dynamics of a dense tilted cell (bonds, bending, friction, box flips
+    at the fast rate) with and without the inner list. Left-out pairs are provably beyond
+    d_cut and the inner list keeps the trimmed list's order, so every force sum, and hence
+    the trajectory, must be bit-for-bit the same. The run must have rebuilt the inner list,
+    less often than every step, and pairs that started farther than d_cut + M must have come
+    into contact (otherwise the test would not exercise the rebuild trigger)."""
+    rng = np.random.default_rng(23)
+    sysm = dense_system(rng, nfib=45, maxbeads=7)
+    dc = 2.5 * D
+    steps, dt = 400, 1e-5
+    dyn = [f"fix df all deform 1 xy erate {_g(rate)} remap x flip yes", f"timestep {_g(dt)}",
+           f"fix bd all brownian 1.0 99 rng none gamma_t {_g(ZETA)}", "thermo 0"]
+    out = {}
+    for m in (0.0, margin):
+        lm = Lmp(tmp_path, sysm, plugin_so, pair=pair_args(A=500.0, d_cut=dc, mu=0.3, extra=f"zeta {_g(ZETA)} prune {_g(m)}"),
+                 d_cut=dc, bonds="harmonic", angles=True, dynamics=dyn, name=f"prune{m:g}")
+        lm.L.command(f"run {steps} post no")
+        _, vec = lm.energy()
+        from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR
+
+        extra = [lm.L.extract_compute("cp", LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR)[k] for k in (3, 4)]
+        out[m] = dict(X=lm.positions(), box=current_box(lm.L)[0], listed=extra[0], builds=extra[1], contacts=vec[0])
+        lm.close()
+    full, pruned = out[0.0], out[margin]
+    assert np.array_equal(full["X"], pruned["X"]), np.abs(full["X"] - pruned["X"]).max()
+    # (at the fast rate the box corners rebuild the bead list itself every few steps)
+    assert 2 <= pruned["builds"] < steps, pruned["builds"]
+    assert pruned["listed"] < full["listed"]
+    end = System(full["box"], full["X"], sysm.mol, sysm.bonds)
+    new = _pair_set(end, dc) - _pair_set(sysm, dc + margin)
+    print(f"rate {rate:g}/s, M = {margin / D:.1f} D: {pruned['builds']:.0f} inner builds in {steps} steps, "
+          f"{pruned['listed']:.0f} of {full['listed']:.0f} trimmed pairs listed, {len(new)} pairs came into contact")
+    assert new, "no pair entered the cutoff from beyond d_cut + M: the test does not exercise the trigger"
+
+
+def test_prune_keyword_errors(tmp_path, plugin_so):
+    sysm = dense_system(np.random.default_rng(3), nfib=5)
+    with pytest.raises(Exception, match="prune must be >= 0"):
+        Lmp(tmp_path, sysm, plugin_so, pair=pair_args(d_cut=2 * D, extra="prune -1"), d_cut=2 * D)

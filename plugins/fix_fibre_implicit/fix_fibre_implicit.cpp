@@ -1,0 +1,676 @@
+// fix fibre/implicit: the overdamped update of the bead chains as one linearised implicit
+// Euler step, so that the stiff bonds, joints and contacts do not limit the time step.
+//
+//   fix ID group fibre/implicit zeta bend K [tol T] [maxiter N] [reneighbor shear|lammps]
+//
+// Model. Each bead moves with the flow plus its force over its drag, zeta (x' - x)/dt =
+// zeta u(x') + F(x'). Linearising F(x') = F(x) - J (x' - x) and leaving the affine part to
+// fix deform (remap x: it moves every bead by dt u(x)), the non-affine displacement delta
+// solves
+//       (zeta I + dt J) delta = dt F(x) - dt^2 J u(x),
+// where the last term keeps the steady states exact (a bond that the flow stretches at
+// rate du carries zeta du/2, whatever dt). J is a positive semi-definite stand-in for the
+// stiffness -dF/dx, summed from
+//   - bonds (bond_style harmonic, E = K (r - r0)^2): 2K [e e^T + max(0, 1 - r0/r) (I - e e^T)];
+//   - joints (angles i-j-k): K' G^T G with G the derivative of t_b - t_a, the change of the
+//     unit bond directions (energy K'/2 |t_b - t_a|^2 = K' alpha^2/2 + O(alpha^4): exact
+//     stiffness for a straight joint, both bending planes);
+//   - contacts (pair_style fibre/contact hands over its links): k n n^T on the closest-point
+//     separation, k = -dF_N/dd.
+// Forces themselves are the styles' own (exact); only the step's linear response is
+// approximated, so a converged step has first-order accuracy in dt and no stiffness limit.
+// Friction, rotational friction and other forces enter the right-hand side explicitly.
+// Atoms outside the fix group do not move (delta = 0: a clamp), but still load the others.
+//
+// Solver. Conjugate gradients with 3x3 block-Jacobi preconditioning over the owned atoms;
+// J p is applied interaction by interaction on owned and ghost atoms, with a forward
+// communication of p and a reverse one of J p per iteration (so MPI runs are the same code).
+// Convergence: |r| <= tol |b| (default 1e-6), at most maxiter iterations (default 500; not
+// converging there is an error, which names the cause). The solve and the move run in
+// final_integrate (forces complete, ghost positions consistent with them), just before fix
+// deform's affine remap at the end of the step, so that every output sees a state of the
+// scheme, x_n + delta + dt u(x_n). (Moving in initial_integrate, as fix brownian does, would
+// leave outputs one affine step ahead of the correction that balances it: a bond stretched by
+// dt du, which at large steps is larger than its tension's stretch.) Velocities are set to
+// delta/dt (what the contact friction reads).
+//
+// Re-neighbouring (reneighbor shear). Under fix deform, LAMMPS' own check rebuilds the lists
+// when the box corners have moved by about half the skin, i.e. every few steps of a large
+// time step, although the pairs hardly moved relative to each other. With `reneighbor shear`
+// (for use with neigh_modify every 1000000000 check no) this fix asks for the rebuild
+// instead, when a pair within reach R of each other could have moved by a skin relative to
+// each other at the next force call (which sees the positions of this step's end):
+// 2 max_i |x_i - H x_i,build| + |H - I|_F R >= skin, H = h h_build^-1 the affine map of the
+// box since the build and R =
+// the list cutoff plus two l_max (piece centres lie up to l_max from their owner). A uniform
+// shear therefore costs no rebuilds; fix deform's flips still force theirs.
+//
+// Output: a global vector [1] CG iterations of the last step, [2] mean iterations per step,
+// [3] largest iterations, [4] relative residual of the last step, [5] re-neighbourings
+// this fix asked for.
+
+#include "angle.h"
+#include "atom.h"
+#include "bond.h"
+#include "comm.h"
+#include "domain.h"
+#include "error.h"
+#include "fix.h"
+#include "force.h"
+#include "memory.h"
+#include "modify.h"
+#include "neighbor.h"
+#include "pair.h"
+#include "update.h"
+#include "utils.h"
+
+#include <cmath>
+#include <cstring>
+#include <mpi.h>
+#include <vector>
+
+#include "../common/fibre_affine.h"
+#include "../common/fibre_jacobian.h"
+#include "../common/fibre_plugin.h"
+
+using namespace LAMMPS_NS;
+
+namespace {
+
+inline double dot3(const double *a, const double *b)
+{
+  return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+}
+
+// a bond's linear response: y = s [ (e.d) e + c (d - (e.d) e) ] on d = p_i - p_j
+struct BondLink {
+  int i, j;
+  double e[3];
+  double s, c;
+};
+
+// a joint's: G p = Pb (p_k - p_j) - Pa (p_j - p_i), Pa = (I - ta ta^T)/|a| (stored as ta, 1/|a|)
+struct JointLink {
+  int i, j, k;
+  double ta[3], tb[3];
+  double ia, ib;
+};
+
+// y = P v for P = (I - t t^T) s
+inline void proj(const double *t, double s, const double *v, double *y)
+{
+  double tv = dot3(t, v);
+  for (int k = 0; k < 3; k++) y[k] = s * (v[k] - tv * t[k]);
+}
+
+enum { COMM_VEC = 0, COMM_DIAG = 1 };
+
+class FixFibreImplicit : public Fix {
+ public:
+  FixFibreImplicit(LAMMPS *lmp, int narg, char **arg) : Fix(lmp, narg, arg)
+  {
+    if (narg < 6 || strcmp(arg[4], "bend") != 0)
+      error->all(FLERR, "Illegal fix fibre/implicit command: fix ID all fibre/implicit zeta bend K "
+                        "[tol T] [maxiter N]");
+    zeta = utils::numeric(FLERR, arg[3], false, lmp);
+    kbend = utils::numeric(FLERR, arg[5], false, lmp);
+    if (zeta <= 0.0) error->all(FLERR, "fix fibre/implicit: zeta must be > 0");
+    if (kbend < 0.0) error->all(FLERR, "fix fibre/implicit: bend K must be >= 0");
+    for (int iarg = 6; iarg < narg; iarg += 2) {
+      if (iarg + 1 >= narg) error->all(FLERR, "fix fibre/implicit: keyword {} needs a value", arg[iarg]);
+      if (strcmp(arg[iarg], "tol") == 0) {
+        tol = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
+        if (tol <= 0.0 || tol >= 1.0) error->all(FLERR, "fix fibre/implicit: tol must be in (0, 1)");
+      } else if (strcmp(arg[iarg], "maxiter") == 0) {
+        maxiter = utils::inumeric(FLERR, arg[iarg + 1], false, lmp);
+        if (maxiter < 1) error->all(FLERR, "fix fibre/implicit: maxiter must be >= 1");
+      } else if (strcmp(arg[iarg], "reneighbor") == 0) {
+        if (strcmp(arg[iarg + 1], "shear") == 0)
+          shear_check = true;
+        else if (strcmp(arg[iarg + 1], "lammps") == 0)
+          shear_check = false;
+        else
+          error->all(FLERR, "fix fibre/implicit: reneighbor must be shear or lammps");
+      } else
+        error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, maxiter or reneighbor", arg[iarg]);
+    }
+    time_integrate = 1;
+    vector_flag = 1;
+    size_vector = 5;
+    if (shear_check) {
+      force_reneighbor = 1;
+      next_reneighbor = -1;
+    }
+    global_freq = 1;
+    extvector = 0;
+    comm_forward = 3;
+    comm_reverse = 9;
+    dynamic_group_allow = 0;
+  }
+
+  int setmask() override
+  {
+    int mask = FixConst::FINAL_INTEGRATE;
+    if (shear_check) mask |= FixConst::END_OF_STEP | FixConst::POST_NEIGHBOR;
+    return mask;
+  }
+
+  void init() override
+  {
+    if (!force->newton_bond) error->all(FLERR, "fix fibre/implicit requires newton_bond on");
+    if (force->pair && !force->newton_pair) error->all(FLERR, "fix fibre/implicit requires newton_pair on");
+    bond_k = bond_r0 = nullptr;
+    if (force->bond) {
+      if (!utils::strmatch(force->bond_style, "^harmonic"))
+        error->all(FLERR, "fix fibre/implicit: bond_style must be harmonic (have {})", force->bond_style);
+      int dim = 0;
+      bond_k = (double *) force->bond->extract("k", dim);
+      bond_r0 = (double *) force->bond->extract("r0", dim);
+      if (!bond_k || !bond_r0) error->all(FLERR, "fix fibre/implicit: cannot read the harmonic bond coefficients");
+    }
+    jac = nullptr;
+    if (force->pair) {
+      Pair *p = force->pair_match("fibre/contact", 1, 0);
+      if (p) {
+        int dim = 0;
+        jac = (FibreContactJacobian *) p->extract("jacobian", dim);
+        if (!jac) error->all(FLERR, "fix fibre/implicit: this pair fibre/contact hands over no links");
+        jac->enabled = 1;
+      } else if (comm->me == 0)
+        error->warning(FLERR, "fix fibre/implicit: pair style {} is integrated explicitly (no links)",
+                       force->pair_style);
+    }
+    int count = 0;
+    for (int i = 0; i < modify->nfix; i++)
+      if (modify->fix[i]->time_integrate) count++;
+    if (count > 1) error->all(FLERR, "fix fibre/implicit: another fix also moves the atoms");
+    if (shear_check) {
+      if (neighbor->dist_check || neighbor->every < 1000)
+        error->all(FLERR, "fix fibre/implicit reneighbor shear decides the rebuilds: use neigh_modify "
+                          "delay 0 every 1000000000 check no");
+      reach = neighbor->cutneighmax;
+      Pair *p = force->pair ? force->pair_match("fibre/contact", 1, 0) : nullptr;
+      if (p) {
+        int dim = 0;
+        const double *cb = (const double *) p->extract("cut_bead", dim);
+        const double *dc = (const double *) p->extract("d_cut", dim);
+        if (cb && dc) reach += *cb - *dc;    // 2 l_max
+      }
+    }
+  }
+
+  void post_neighbor() override
+  {
+    // the reference of the shear-aware rebuild check: positions and box at this build
+    const int nlocal = atom->nlocal;
+    double **x = atom->x;
+    xhold.resize(3 * (size_t) nlocal);
+    for (int i = 0; i < nlocal; i++)
+      for (int k = 0; k < 3; k++) xhold[3 * i + k] = x[i][k];
+    for (int k = 0; k < 6; k++) hhold[k] = domain->h[k];
+    for (int k = 0; k < 3; k++) lohold[k] = domain->boxlo[k];
+  }
+
+  void end_of_step() override
+  {
+    if (!shear_check) return;
+    const int nlocal = atom->nlocal;
+    double **x = atom->x;
+    double H[3][3];
+    fibre_affine_map(domain->h, hhold, H);
+    const double eps = fibre_affine_strain(H);
+    const double *lo = domain->boxlo;
+    double dmax = 0.0;
+    if ((int) xhold.size() != 3 * nlocal) dmax = 1.0e300;
+    else
+      for (int i = 0; i < nlocal; i++) {
+        const double p0 = xhold[3 * i] - lohold[0], p1 = xhold[3 * i + 1] - lohold[1], p2 = xhold[3 * i + 2] - lohold[2];
+        double d[3] = {x[i][0] - lo[0] - (H[0][0] * p0 + H[0][1] * p1 + H[0][2] * p2),
+                       x[i][1] - lo[1] - (H[1][1] * p1 + H[1][2] * p2), x[i][2] - lo[2] - H[2][2] * p2};
+        const double dd = sqrt(dot3(d, d));
+        if (dd > dmax) dmax = dd;
+      }
+    double all = 0.0;
+    MPI_Allreduce(&dmax, &all, 1, MPI_DOUBLE, MPI_MAX, world);
+    if (2.0 * all + eps * reach >= neighbor->skin) {
+      next_reneighbor = update->ntimestep + 1;
+      n_asked++;
+    }
+  }
+
+  void final_integrate() override
+  {
+    solve();
+    double **x = atom->x, **v = atom->v;
+    const int nlocal = atom->nlocal;
+    const double inv_dt = 1.0 / update->dt;
+    for (int i = 0; i < nlocal; i++)
+      for (int k = 0; k < 3; k++) {
+        x[i][k] += sol[3 * i + k];
+        v[i][k] = sol[3 * i + k] * inv_dt;
+      }
+  }
+
+  double compute_vector(int n) override
+  {
+    if (n == 0) return last_iter;
+    if (n == 1) return nsolve ? (double) iter_sum / (double) nsolve : 0.0;
+    if (n == 2) return max_iter_seen;
+    if (n == 3) return last_res;
+    return (double) n_asked;
+  }
+
+  int pack_forward_comm(int n, int *list, double *buf, int, int *) override
+  {
+    int m = 0;
+    for (int k = 0; k < n; k++) {
+      const double *p = &cvec[3 * list[k]];
+      buf[m++] = p[0];
+      buf[m++] = p[1];
+      buf[m++] = p[2];
+    }
+    return m;
+  }
+
+  void unpack_forward_comm(int n, int first, double *buf) override
+  {
+    int m = 0;
+    for (int i = first; i < first + n; i++) {
+      double *p = &cvec[3 * i];
+      p[0] = buf[m++];
+      p[1] = buf[m++];
+      p[2] = buf[m++];
+    }
+  }
+
+  int pack_reverse_comm(int n, int first, double *buf) override
+  {
+    const int w = comm_mode == COMM_DIAG ? 9 : 3;
+    const double *src = comm_mode == COMM_DIAG ? diag.data() : cvec;
+    int m = 0;
+    for (int i = first; i < first + n; i++)
+      for (int k = 0; k < w; k++) buf[m++] = src[w * i + k];
+    return m;
+  }
+
+  void unpack_reverse_comm(int n, int *list, double *buf) override
+  {
+    const int w = comm_mode == COMM_DIAG ? 9 : 3;
+    double *dst = comm_mode == COMM_DIAG ? diag.data() : cvec;
+    int m = 0;
+    for (int k = 0; k < n; k++)
+      for (int c = 0; c < w; c++) dst[w * list[k] + c] += buf[m++];
+  }
+
+  double memory_usage() override
+  {
+    return (double) (sol.capacity() + r.capacity() + z.capacity() + p.capacity() + q.capacity() +
+                     diag.capacity() + pinv.capacity()) * sizeof(double) +
+        (double) bonds.capacity() * sizeof(BondLink) + (double) joints.capacity() * sizeof(JointLink);
+  }
+
+ private:
+  double zeta = 1.0, kbend = 0.0, tol = 1.0e-6;
+  int maxiter = 500;
+  double *bond_k = nullptr, *bond_r0 = nullptr;
+  FibreContactJacobian *jac = nullptr;
+  std::vector<double> sol, r, z, p, q, diag, pinv;
+  double *cvec = nullptr;    // the vector being communicated
+  int comm_mode = COMM_VEC;
+  std::vector<BondLink> bonds;
+  std::vector<JointLink> joints;
+  double last_iter = 0.0, max_iter_seen = 0.0, last_res = 0.0;
+  bigint iter_sum = 0, nsolve = 0;
+  // shear-aware re-neighbouring
+  bool shear_check = false;
+  double reach = 0.0;
+  std::vector<double> xhold;
+  double hhold[6] = {1.0, 1.0, 1.0, 0.0, 0.0, 0.0}, lohold[3] = {0.0, 0.0, 0.0};
+  bigint n_asked = 0;
+
+
+  // --- the linear response J p, accumulated on owned and ghost atoms -----------------------
+
+  void links()
+  {
+    double **x = atom->x;
+    bonds.clear();
+    joints.clear();
+    if (force->bond) {
+      int **bl = neighbor->bondlist;
+      for (int n = 0; n < neighbor->nbondlist; n++) {
+        const int type = bl[n][2];
+        if (type <= 0) continue;
+        BondLink b;
+        b.i = bl[n][0];
+        b.j = bl[n][1];
+        double d[3] = {x[b.i][0] - x[b.j][0], x[b.i][1] - x[b.j][1], x[b.i][2] - x[b.j][2]};
+        double len = sqrt(dot3(d, d));
+        for (int k = 0; k < 3; k++) b.e[k] = d[k] / len;
+        b.s = 2.0 * bond_k[type];
+        b.c = len > bond_r0[type] ? 1.0 - bond_r0[type] / len : 0.0;
+        bonds.push_back(b);
+      }
+    }
+    if (force->angle && kbend > 0.0) {
+      int **al = neighbor->anglelist;
+      for (int n = 0; n < neighbor->nanglelist; n++) {
+        if (al[n][3] <= 0) continue;
+        JointLink jl;
+        jl.i = al[n][0];
+        jl.j = al[n][1];
+        jl.k = al[n][2];
+        double a[3], b[3];
+        for (int k = 0; k < 3; k++) {
+          a[k] = x[jl.j][k] - x[jl.i][k];
+          b[k] = x[jl.k][k] - x[jl.j][k];
+        }
+        double la = sqrt(dot3(a, a)), lb = sqrt(dot3(b, b));
+        for (int k = 0; k < 3; k++) {
+          jl.ta[k] = a[k] / la;
+          jl.tb[k] = b[k] / lb;
+        }
+        jl.ia = 1.0 / la;
+        jl.ib = 1.0 / lb;
+        joints.push_back(jl);
+      }
+    }
+  }
+
+  // the responses of one link to the relative displacements it sees (y += J v, scattered)
+  static void bond_response(const BondLink &b, const double *d, double *y)
+  {
+    const double ed = dot3(b.e, d);
+    for (int k = 0; k < 3; k++) {
+      double f = b.s * (ed * b.e[k] + b.c * (d[k] - ed * b.e[k]));
+      y[3 * b.i + k] += f;
+      y[3 * b.j + k] -= f;
+    }
+  }
+
+  // da, db: relative displacements along the joint's bonds a = x_j - x_i, b = x_k - x_j
+  void joint_response(const JointLink &jl, const double *da, const double *db, double *y) const
+  {
+    double ga[3], gb[3], g[3];
+    proj(jl.ta, jl.ia, da, ga);
+    proj(jl.tb, jl.ib, db, gb);
+    for (int k = 0; k < 3; k++) g[k] = kbend * (gb[k] - ga[k]);
+    proj(jl.ta, jl.ia, g, ga);
+    proj(jl.tb, jl.ib, g, gb);
+    for (int k = 0; k < 3; k++) {
+      y[3 * jl.k + k] += gb[k];
+      y[3 * jl.j + k] -= gb[k] + ga[k];
+      y[3 * jl.i + k] += ga[k];
+    }
+  }
+
+  // cd: displacement of one closest point relative to the other
+  static void contact_response(const FibreContactLink &lk, const double *cd, double *y)
+  {
+    const double s = lk.k * dot3(lk.n, cd);
+    for (int m = 0; m < 4; m++)
+      if (lk.a[m] >= 0)
+        for (int k = 0; k < 3; k++) y[3 * lk.a[m] + k] += lk.c[m] * s * lk.n[k];
+  }
+
+  // y += J v (y, v over owned + ghost atoms, 3 per atom)
+  void apply_J(const double *v, double *y) const
+  {
+    for (const BondLink &b : bonds) {
+      const double *vi = &v[3 * b.i], *vj = &v[3 * b.j];
+      double d[3] = {vi[0] - vj[0], vi[1] - vj[1], vi[2] - vj[2]};
+      bond_response(b, d, y);
+    }
+    for (const JointLink &jl : joints) {
+      const double *vi = &v[3 * jl.i], *vj = &v[3 * jl.j], *vk = &v[3 * jl.k];
+      double da[3] = {vj[0] - vi[0], vj[1] - vi[1], vj[2] - vi[2]};
+      double db[3] = {vk[0] - vj[0], vk[1] - vj[1], vk[2] - vj[2]};
+      joint_response(jl, da, db, y);
+    }
+    if (jac)
+      for (const FibreContactLink &lk : jac->links) {
+        double cd[3] = {0.0, 0.0, 0.0};
+        for (int m = 0; m < 4; m++)
+          if (lk.a[m] >= 0)
+            for (int k = 0; k < 3; k++) cd[k] += lk.c[m] * v[3 * lk.a[m] + k];
+        contact_response(lk, cd, y);
+      }
+  }
+
+  // the diagonal 3x3 blocks of J (row-major, 9 per atom), on owned and ghost atoms
+  void diag_J(double *dg) const
+  {
+    auto add_outer = [](double *blk, double s, const double *u, const double *w) {
+      for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++) blk[3 * r + c] += s * u[r] * w[c];
+    };
+    auto add_identity = [](double *blk, double s) {
+      blk[0] += s;
+      blk[4] += s;
+      blk[8] += s;
+    };
+    for (const BondLink &b : bonds)
+      for (int a : {b.i, b.j}) {
+        double *blk = &dg[9 * a];
+        add_outer(blk, b.s * (1.0 - b.c), b.e, b.e);
+        add_identity(blk, b.s * b.c);
+      }
+    for (const JointLink &jl : joints) {
+      // block of atom i: K Pa Pa = K ia^2 (I - ta ta^T); k: K Pb Pb; j: K (Pa + Pb)^2
+      double *bi = &dg[9 * jl.i], *bk = &dg[9 * jl.k], *bj = &dg[9 * jl.j];
+      const double sa = kbend * jl.ia * jl.ia, sb = kbend * jl.ib * jl.ib;
+      add_identity(bi, sa);
+      add_outer(bi, -sa, jl.ta, jl.ta);
+      add_identity(bk, sb);
+      add_outer(bk, -sb, jl.tb, jl.tb);
+      // (Pa + Pb)^2 = Pa^2 + Pb^2 + Pa Pb + Pb Pa, with Pa = ia (I - ta ta^T)
+      add_identity(bj, sa + sb);
+      add_outer(bj, -sa, jl.ta, jl.ta);
+      add_outer(bj, -sb, jl.tb, jl.tb);
+      const double sab = kbend * jl.ia * jl.ib;
+      const double c = dot3(jl.ta, jl.tb);
+      // Pa Pb / (ia ib) = I - ta ta^T - tb tb^T + c ta tb^T ; plus its transpose
+      add_identity(bj, 2.0 * sab);
+      add_outer(bj, -2.0 * sab, jl.ta, jl.ta);
+      add_outer(bj, -2.0 * sab, jl.tb, jl.tb);
+      add_outer(bj, sab * c, jl.ta, jl.tb);
+      add_outer(bj, sab * c, jl.tb, jl.ta);
+    }
+    if (jac)
+      for (const FibreContactLink &lk : jac->links)
+        for (int m = 0; m < 4; m++)
+          if (lk.a[m] >= 0) add_outer(&dg[9 * lk.a[m]], lk.k * lk.c[m] * lk.c[m], lk.n, lk.n);
+  }
+
+  // y = J u for the affine flow u = M x: each link sees the flow across itself, M times its
+  // own separation vector, so periodic images need no care
+  void flow_term(double *y) const
+  {
+    double M[3][3];
+    fibre_affine_rate(domain->h_rate, domain->h_inv, M);
+    auto mul = [&](const double *d, double *out) {
+      for (int r = 0; r < 3; r++) out[r] = M[r][0] * d[0] + M[r][1] * d[1] + M[r][2] * d[2];
+    };
+    double **x = atom->x;
+    for (const BondLink &b : bonds) {
+      double d[3] = {x[b.i][0] - x[b.j][0], x[b.i][1] - x[b.j][1], x[b.i][2] - x[b.j][2]}, du[3];
+      mul(d, du);
+      bond_response(b, du, y);
+    }
+    for (const JointLink &jl : joints) {
+      double a[3], bb[3], da[3], db[3];
+      for (int k = 0; k < 3; k++) {
+        a[k] = x[jl.j][k] - x[jl.i][k];
+        bb[k] = x[jl.k][k] - x[jl.j][k];
+      }
+      mul(a, da);
+      mul(bb, db);
+      joint_response(jl, da, db, y);
+    }
+    if (jac)
+      for (const FibreContactLink &lk : jac->links) {
+        double du[3];
+        mul(lk.del, du);
+        contact_response(lk, du, y);
+      }
+  }
+
+  // --- communication helpers -------------------------------------------------------------
+
+  void zero_ghosts(double *v, int w) const
+  {
+    const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
+    std::memset(v + (size_t) w * nlocal, 0, sizeof(double) * (size_t) w * (nall - nlocal));
+  }
+
+  void reverse(double *v)
+  {
+    cvec = v;
+    comm_mode = COMM_VEC;
+    comm->reverse_comm(this, 3);
+  }
+
+  void forward(double *v)
+  {
+    cvec = v;
+    comm->forward_comm(this, 3);
+  }
+
+  double dot_local(const double *a, const double *b) const
+  {
+    double s = 0.0, all = 0.0;
+    const int n3 = 3 * atom->nlocal;
+    for (int i = 0; i < n3; i++) s += a[i] * b[i];
+    MPI_Allreduce(&s, &all, 1, MPI_DOUBLE, MPI_SUM, world);
+    return all;
+  }
+
+  void precondition(const double *in, double *out) const
+  {
+    const int nlocal = atom->nlocal;
+    for (int i = 0; i < nlocal; i++) {
+      // pinv is zero outside the group: those atoms stay put
+      const double *m = &pinv[9 * i], *v = &in[3 * i];
+      for (int r = 0; r < 3; r++) out[3 * i + r] = m[3 * r] * v[0] + m[3 * r + 1] * v[1] + m[3 * r + 2] * v[2];
+    }
+  }
+
+  // q = (zeta I + dt J) v for owned atoms (v must be current on ghosts)
+  void apply_A(double *v, double *out)
+  {
+    const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
+    const double dt = update->dt;
+    std::fill(out, out + 3 * (size_t) nall, 0.0);
+    apply_J(v, out);
+    reverse(out);
+    int *mask = atom->mask;
+    for (int i = 0; i < nlocal; i++)
+      for (int k = 0; k < 3; k++)
+        out[3 * i + k] = (mask[i] & groupbit) ? zeta * v[3 * i + k] + dt * out[3 * i + k] : 0.0;
+  }
+
+  // --- the step ----------------------------------------------------------------------------
+
+  void solve()
+  {
+    const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
+    const size_t n3 = 3 * (size_t) nall;
+    const double dt = update->dt;
+    for (auto *vec : {&sol, &r, &z, &p, &q}) vec->assign(n3, 0.0);
+    diag.assign(9 * (size_t) nall, 0.0);
+    pinv.resize(9 * (size_t) nlocal);
+    links();
+
+    // preconditioner: inverse of the 3x3 diagonal blocks of zeta I + dt J
+    diag_J(diag.data());
+    cvec = nullptr;
+    comm_mode = COMM_DIAG;
+    comm->reverse_comm(this, 9);
+    comm_mode = COMM_VEC;
+    for (int i = 0; i < nlocal; i++) {
+      double m[9];
+      for (int k = 0; k < 9; k++) m[k] = dt * diag[9 * i + k];
+      m[0] += zeta;
+      m[4] += zeta;
+      m[8] += zeta;
+      if (atom->mask[i] & groupbit)
+        invert3(m, &pinv[9 * i]);
+      else
+        std::fill(&pinv[9 * i], &pinv[9 * i] + 9, 0.0);
+    }
+
+    // right-hand side b = dt F - dt^2 J u (in r)
+    flow_term(r.data());
+    reverse(r.data());
+    double **f = atom->f;
+    int *mask = atom->mask;
+    for (int i = 0; i < nlocal; i++)
+      for (int k = 0; k < 3; k++) r[3 * i + k] = (mask[i] & groupbit) ? dt * f[i][k] - dt * dt * r[3 * i + k] : 0.0;
+    zero_ghosts(r.data(), 3);
+
+    const double bnorm = sqrt(dot_local(r.data(), r.data()));
+    int it = 0;
+    double res = 0.0;
+    if (bnorm > 0.0) {
+      precondition(r.data(), z.data());
+      std::copy(z.begin(), z.begin() + 3 * nlocal, p.begin());
+      double rz = dot_local(r.data(), z.data());
+      for (it = 1; it <= maxiter; it++) {
+        forward(p.data());
+        apply_A(p.data(), q.data());
+        const double alpha = rz / dot_local(p.data(), q.data());
+        for (int i = 0; i < 3 * nlocal; i++) {
+          sol[i] += alpha * p[i];
+          r[i] -= alpha * q[i];
+        }
+        res = sqrt(dot_local(r.data(), r.data())) / bnorm;
+        if (res <= tol) break;
+        precondition(r.data(), z.data());
+        const double rz_new = dot_local(r.data(), z.data());
+        const double beta = rz_new / rz;
+        rz = rz_new;
+        for (int i = 0; i < 3 * nlocal; i++) p[i] = z[i] + beta * p[i];
+      }
+      if (it > maxiter) {
+        if (!std::isfinite(res))
+          error->all(FLERR, "fix fibre/implicit: the step solve produced NaN at step {} (positions or forces "
+                            "are not finite: the run went unstable before this step)", update->ntimestep);
+        error->all(FLERR, "fix fibre/implicit: the step solve did not converge in {} iterations at step {} "
+                          "(relative residual {:.3g} > tol {:.3g}); raise maxiter or lower the time step",
+                   maxiter, update->ntimestep, res, tol);
+      }
+    }
+    last_iter = it;
+    last_res = res;
+    if (it > max_iter_seen) max_iter_seen = it;
+    iter_sum += it;
+    nsolve++;
+  }
+
+  static void invert3(const double *m, double *out)
+  {
+    const double c00 = m[4] * m[8] - m[5] * m[7], c01 = m[5] * m[6] - m[3] * m[8], c02 = m[3] * m[7] - m[4] * m[6];
+    const double det = m[0] * c00 + m[1] * c01 + m[2] * c02;
+    const double inv = 1.0 / det;
+    out[0] = c00 * inv;
+    out[1] = (m[2] * m[7] - m[1] * m[8]) * inv;
+    out[2] = (m[1] * m[5] - m[2] * m[4]) * inv;
+    out[3] = c01 * inv;
+    out[4] = (m[0] * m[8] - m[2] * m[6]) * inv;
+    out[5] = (m[2] * m[3] - m[0] * m[5]) * inv;
+    out[6] = c02 * inv;
+    out[7] = (m[1] * m[6] - m[0] * m[7]) * inv;
+    out[8] = (m[0] * m[4] - m[1] * m[3]) * inv;
+  }
+};
+
+Fix *creator(LAMMPS *lmp, int argc, char **argv) { return new FixFibreImplicit(lmp, argc, argv); }
+
+}    // namespace
+
+extern "C" void lammpsplugin_init(void *lmp, void *handle, void *regfunc)
+{
+  fibre_plugin_register(lmp, handle, regfunc, ((LAMMPS *) lmp)->version, "fix", "fibre/implicit",
+                        "fibrelammps linearised implicit overdamped step of bead chains", nullptr,
+                        (fibre_plugin_factory2 *) &creator);
+}
