@@ -22,7 +22,10 @@
 // Friction, rotational friction and other forces enter the right-hand side explicitly.
 // Atoms outside the fix group do not move (delta = 0: a clamp), but still load the others.
 //
-// Solver. Conjugate gradients with 3x3 block-Jacobi preconditioning over the owned atoms;
+// Solver. Conjugate gradients over the owned atoms, preconditioned by the exact solve of each
+// chain's block-tridiagonal part (the 3x3 diagonal blocks, with the joints' and contacts'
+// self terms, and the bonds between consecutive owned beads: Thomas' algorithm, O(n) per
+// chain; a chain is cut where a bond crosses to a ghost, which leaves block Jacobi there);
 // J p is applied interaction by interaction on owned and ghost atoms, with a forward
 // communication of p and a reverse one of J p per iteration (so MPI runs are the same code).
 // Convergence: |r| <= tol |b| (default 1e-6), at most maxiter iterations (default 500; not
@@ -314,7 +317,8 @@ class FixFibreImplicit : public Fix {
   int maxiter = 500;
   double *bond_k = nullptr, *bond_r0 = nullptr;
   FibreContactJacobian *jac = nullptr;
-  std::vector<double> sol, r, z, p, q, diag, pinv;
+  std::vector<double> sol, r, z, p, q, diag, pinv, ublk, ywork;
+  std::vector<int> chain_atoms, chain_start;    // owned atoms by chain (CSR)
   double *cvec = nullptr;    // the vector being communicated
   int comm_mode = COMM_VEC;
   std::vector<BondLink> bonds;
@@ -545,14 +549,105 @@ class FixFibreImplicit : public Fix {
     return all;
   }
 
-  void precondition(const double *in, double *out) const
+  // out = P^-1 in: block-tridiagonal solve along each chain (Dinv and U from factor_chains)
+  void precondition(const double *in, double *out)
   {
     const int nlocal = atom->nlocal;
-    for (int i = 0; i < nlocal; i++) {
-      // pinv is zero outside the group: those atoms stay put
-      const double *m = &pinv[9 * i], *v = &in[3 * i];
-      for (int r = 0; r < 3; r++) out[3 * i + r] = m[3 * r] * v[0] + m[3 * r + 1] * v[1] + m[3 * r + 2] * v[2];
+    double *y = ywork.data();
+    for (size_t c = 0; c + 1 < chain_start.size(); c++) {
+      const int a0 = chain_start[c], a1 = chain_start[c + 1];
+      // forward: y_k = r_k - U_{k-1} Dinv_{k-1} y_{k-1}
+      for (int m = a0; m < a1; m++) {
+        const int i = chain_atoms[m];
+        for (int k = 0; k < 3; k++) y[3 * i + k] = in[3 * i + k];
+        if (m > a0) {
+          const int h = chain_atoms[m - 1];
+          double t[3];
+          mat3vec(&pinv[9 * h], &y[3 * h], t);
+          double u[3];
+          mat3vec(&ublk[9 * h], t, u);
+          for (int k = 0; k < 3; k++) y[3 * i + k] -= u[k];
+        }
+      }
+      // backward: z_k = Dinv_k (y_k - U_k z_{k+1})
+      for (int m = a1 - 1; m >= a0; m--) {
+        const int i = chain_atoms[m];
+        double t[3] = {y[3 * i], y[3 * i + 1], y[3 * i + 2]};
+        if (m + 1 < a1) {
+          double u[3];
+          mat3vec(&ublk[9 * i], &out[3 * chain_atoms[m + 1]], u);
+          for (int k = 0; k < 3; k++) t[k] -= u[k];
+        }
+        mat3vec(&pinv[9 * i], t, &out[3 * i]);
+      }
     }
+    // atoms outside the group stay put
+    for (int i = 0; i < nlocal; i++)
+      if (!(atom->mask[i] & groupbit)) out[3 * i] = out[3 * i + 1] = out[3 * i + 2] = 0.0;
+  }
+
+  static void mat3vec(const double *m, const double *v, double *out)
+  {
+    for (int r = 0; r < 3; r++) out[r] = m[3 * r] * v[0] + m[3 * r + 1] * v[1] + m[3 * r + 2] * v[2];
+  }
+
+  static void mat3mul(const double *a, const double *b, double *out)
+  {
+    for (int r = 0; r < 3; r++)
+      for (int c = 0; c < 3; c++) out[3 * r + c] = a[3 * r] * b[c] + a[3 * r + 1] * b[3 + c] + a[3 * r + 2] * b[6 + c];
+  }
+
+  // Chains of owned group atoms joined by bonds between owned atoms (in tag order), and the
+  // block LDL^T factors of their tridiagonal part: pinv = D'^-1 per atom, ublk = A_{k,k+1}.
+  void factor_chains(const double *blocks)
+  {
+    const int nlocal = atom->nlocal;
+    const double dt = update->dt;
+    tagint *tag = atom->tag;
+    int *mask = atom->mask;
+    std::vector<int> next(nlocal, -1), prev(nlocal, -1);
+    ublk.assign(9 * (size_t) nlocal, 0.0);
+    for (const BondLink &b : bonds) {
+      int i = b.i, j = b.j;
+      if (i >= nlocal || j >= nlocal || !(mask[i] & groupbit) || !(mask[j] & groupbit)) continue;
+      if (tag[j] < tag[i]) std::swap(i, j);
+      if (next[i] >= 0 || prev[j] >= 0) continue;    // keep chains linear
+      next[i] = j;
+      prev[j] = i;
+      // A_ij = -dt s [(1 - c) e e^T + c I]
+      double *u = &ublk[9 * i];
+      for (int r = 0; r < 3; r++)
+        for (int c = 0; c < 3; c++)
+          u[3 * r + c] = -dt * b.s * ((1.0 - b.c) * b.e[r] * b.e[c] + (r == c ? b.c : 0.0));
+    }
+    chain_atoms.clear();
+    chain_start.clear();
+    for (int i = 0; i < nlocal; i++) {
+      if (!(mask[i] & groupbit) || prev[i] >= 0) continue;
+      chain_start.push_back((int) chain_atoms.size());
+      for (int a = i; a >= 0; a = next[a]) chain_atoms.push_back(a);
+    }
+    chain_start.push_back((int) chain_atoms.size());
+    for (int i = 0; i < nlocal; i++)
+      if (!(mask[i] & groupbit)) std::fill(&pinv[9 * i], &pinv[9 * i] + 9, 0.0);
+    for (size_t c = 0; c + 1 < chain_start.size(); c++)
+      for (int m = chain_start[c]; m < chain_start[c + 1]; m++) {
+        const int i = chain_atoms[m];
+        double d[9];
+        for (int k = 0; k < 9; k++) d[k] = dt * blocks[9 * i + k];
+        d[0] += zeta;
+        d[4] += zeta;
+        d[8] += zeta;
+        if (m > chain_start[c]) {
+          // D'_k = A_kk - U^T D'^-1_{k-1} U (U symmetric)
+          const int h = chain_atoms[m - 1];
+          double t[9], w[9];
+          mat3mul(&pinv[9 * h], &ublk[9 * h], t);
+          mat3mul(&ublk[9 * h], t, w);
+          for (int k = 0; k < 9; k++) d[k] -= w[k];
+        }
+        invert3(d, &pinv[9 * i]);
+      }
   }
 
   // q = (zeta I + dt J) v for owned atoms (v must be current on ghosts)
@@ -579,25 +674,16 @@ class FixFibreImplicit : public Fix {
     for (auto *vec : {&sol, &r, &z, &p, &q}) vec->assign(n3, 0.0);
     diag.assign(9 * (size_t) nall, 0.0);
     pinv.resize(9 * (size_t) nlocal);
+    ywork.assign(n3, 0.0);
     links();
 
-    // preconditioner: inverse of the 3x3 diagonal blocks of zeta I + dt J
+    // preconditioner: the chains' block-tridiagonal part of zeta I + dt J
     diag_J(diag.data());
     cvec = nullptr;
     comm_mode = COMM_DIAG;
     comm->reverse_comm(this, 9);
     comm_mode = COMM_VEC;
-    for (int i = 0; i < nlocal; i++) {
-      double m[9];
-      for (int k = 0; k < 9; k++) m[k] = dt * diag[9 * i + k];
-      m[0] += zeta;
-      m[4] += zeta;
-      m[8] += zeta;
-      if (atom->mask[i] & groupbit)
-        invert3(m, &pinv[9 * i]);
-      else
-        std::fill(&pinv[9 * i], &pinv[9 * i] + 9, 0.0);
-    }
+    factor_chains(diag.data());
 
     // right-hand side b = dt F - dt^2 J u (in r)
     flow_term(r.data());

@@ -33,17 +33,22 @@
 // Energy (normal part only): E = A D/(2B) [exp(-B(2d/D-2)) - exp(-B(2 d_cut/D-2))]
 // (shift yes: minus A exp(-B(2 d_cut/D-2)) (d_cut - d)), the exact integral of F_N to d_cut.
 //
-// Pair lists. The bead neighbour list (cutoff 2 l_max + d_cut + skin) holds ~40x more piece
-// pairs than interact. At each of its builds the style trims it to the pairs whose bounding
-// spheres can come within d_cut before the next build (the trimmed list). With prune M > 0 it
-// keeps, in addition, an inner list: the trimmed pairs whose exact piece distance is below
-// d_cut + M, rebuilt from the trimmed list whenever the motion since its build could have
-// closed a margin M (GROMACS' dynamic pruning). The motion is split into the affine map of
-// the box, H = h h_ref^-1 (which shrinks no distance r by more than |H - I| r), and each
-// bead's displacement from its affinely mapped reference position, delta; a point of a piece
-// (weights |1-w| + |w| <= 1 + 2 ext) moves by at most (1 + 2 ext) delta_max. The inner list is
-// rebuilt when 2 (1 + 2 ext) delta_max + |H - I|_F (d_cut + M) >= M, so under shear a uniform
-// flow does not trigger it. Each rank decides for its own pairs; no communication is needed.
+// Pair list. The style keeps its own list of piece pairs, keyed on the piece centres (a cell
+// list over owned and ghost pieces, cells as wide as the largest reach 2 r_max + d_cut + M;
+// r_max the largest bounding-sphere radius): each owned piece with the later owned pieces,
+// and with the ghost pieces whose centre is above its own (z, then y, then x: exactly one of a
+// pair and its periodic twin), keeping the pairs whose exact piece distance is below
+// d_cut + M (prune M; M = 0 rebuilds the list at every step). It needs no LAMMPS neighbour
+// list, whose bead-pair cutoff 2 l_max + d_cut + skin holds ~40x more piece pairs than
+// interact. The list is rebuilt when LAMMPS re-neighbours (atom indices change) and whenever
+// the motion since its build could have closed the margin M. The motion is split into the
+// affine map of the box, H = h h_ref^-1 (which shrinks no distance r by more than |H - I| r),
+// and each bead's displacement from its affinely mapped reference position, delta; a point
+// of a piece (weights |1-w| + |w| <= 1 + 2 ext) moves by at most (1 + 2 ext) delta_max. The
+// list is rebuilt when 2 (1 + 2 ext) delta_max + |H - I|_F (d_cut + M) >= M, so a uniform
+// shear does not trigger it. Each rank decides for its own pairs; no communication is needed.
+// The partners of each piece are sorted by index, so that the force sums do not depend on
+// when the list was built.
 
 #include "atom.h"
 #include "comm.h"
@@ -58,6 +63,7 @@
 #include "utils.h"
 
 #include <cmath>
+#include <algorithm>
 #include <cstring>
 #include <vector>
 
@@ -150,6 +156,20 @@ struct Line {
   double p0[3];
   double u[3];
 };
+
+// The distance between the two infinite lines bounds the piece distance from below: false
+// when it is at least sqrt(r2) (never for (nearly) parallel pieces, where the bound is lost,
+// or for points).
+inline bool lines_within(const Line &a, const Line &b, double r2)
+{
+  const double *u = a.u, *v = b.u;
+  const double w0 = u[1] * v[2] - u[2] * v[1];
+  const double w1 = u[2] * v[0] - u[0] * v[2];
+  const double w2 = u[0] * v[1] - u[1] * v[0];
+  const double ww = w0 * w0 + w1 * w1 + w2 * w2;
+  const double rw = (a.p0[0] - b.p0[0]) * w0 + (a.p0[1] - b.p0[1]) * w1 + (a.p0[2] - b.p0[2]) * w2;
+  return !(rw * rw > r2 * ww && ww > 1.0e-8 * dot3(u, u) * dot3(v, v));
+}
 
 inline bool is_segment(int k)
 {
@@ -298,10 +318,6 @@ class PairFibreContact : public Pair {
                             "must be >= 3*l_max + d_cut + skin");
     }
 
-    if (force->special_lj[3] == 0.0 && comm->me == 0)
-      error->warning(FLERR, "pair fibre/contact: special_bonds lj 1-4 factor is 0, so some "
-                            "segment pairs two segments apart along a chain are missing from "
-                            "the neighbour list; use special_bonds lj 0 0 1");
 
     if (vreg_user > 0.0)
       vreg = vreg_user;
@@ -309,10 +325,9 @@ class PairFibreContact : public Pair {
       vreg = 1.0e-6 * D / update->dt;
 
     small_len2 = 1.0e-24 * l_max * l_max;
-    partner_stamp = -1;    // rebuild the partner cache and the trimmed list on the next compute
-    trim_stamp = -1;
+    partner_stamp = -1;    // rebuild the partner cache and the pair list on the next compute
     inner_valid = false;
-    neighbor->add_request(this, NeighConst::REQ_DEFAULT);
+    // no LAMMPS neighbour list: the style keeps its own (see Pair list)
   }
 
   // domain->deform_vremap is set in Domain::init(), after the pair style's init
@@ -350,18 +365,11 @@ class PairFibreContact : public Pair {
       build_geometry(nall, x, seg);
       stamp_before = -2;
     }
-    if (trim_stamp != neighbor->ncalls || stamp_before != partner_stamp ||
-        (int) trim_start.size() != list->inum + 1) {
-      build_trim(x, tag);
+    if (list_stamp != neighbor->ncalls || stamp_before != partner_stamp || list_nall != nall ||
+        (int) inner_start.size() != nlocal + 1)
       inner_valid = false;
-    }
-    // the pairs visited: the inner list when pruning, else the trimmed list
-    const int *pstart = trim_start.data(), *pj_all = trim_j.data();
-    if (prune > 0.0) {
-      if (!inner_valid || inner_stale(nall, x)) build_inner(nall, x);
-      pstart = inner_start.data();
-      pj_all = inner_j.data();
-    }
+    if (!inner_valid || prune <= 0.0 || inner_stale(nall, x)) build_pairs(nall, x, tag);
+    const int *pstart = inner_start.data(), *pj_all = inner_j.data();
 
     const bool friction = mu_f > 0.0;
     // affine velocity difference du = M (X_a - X_b), M = hdot h^-1 (both upper triangular)
@@ -373,9 +381,6 @@ class PairFibreContact : public Pair {
     const double e_pref = A * D / (2.0 * B);
     double ncontact = 0.0, noverlap = 0.0, overlap_sum = 0.0;
 
-    int inum = list->inum;
-    int *ilist = list->ilist;
-
     const Piece *P = pieces.data();
     const Line *Ln = lines.data();
     // linearised normal forces for fix fibre/implicit (kept from this call to the next)
@@ -383,8 +388,7 @@ class PairFibreContact : public Pair {
     if (want_jac) jac.links.clear();
     const double k_pref = A * 2.0 * B / D;
 
-    for (int ii = 0; ii < inum; ii++) {
-      int i = ilist[ii];
+    for (int i = 0; i < nlocal; i++) {
       const Piece &pi = P[i];
       const int ki = pi.kind;
       if (ki == OWN_NONE) continue;
@@ -395,8 +399,8 @@ class PairFibreContact : public Pair {
       const int loi = pi.lo, hii = pi.hi;
       const double cix = pi.c[0], ciy = pi.c[1], ciz = pi.c[2];
       const double radi = pi.rad + d_cut;
-      const int *jlist = pj_all + pstart[ii];
-      const int jnum = pstart[ii + 1] - pstart[ii];
+      const int *jlist = pj_all + pstart[i];
+      const int jnum = pstart[i + 1] - pstart[i];
 
       for (int jj = 0; jj < jnum; jj++) {
         int j = jlist[jj];
@@ -411,18 +415,7 @@ class PairFibreContact : public Pair {
         const int loj = pj.lo, hij = pj.hi;
         const Line &li = Ln[i], &lj = Ln[j];
 
-        // the distance between the two infinite lines bounds the piece distance from below:
-        // reject when it exceeds d_cut (not for (nearly) parallel pieces, where w -> 0)
-        if (segi && segj) {
-          const double *u = li.u, *vv = lj.u;
-          double w0 = u[1] * vv[2] - u[2] * vv[1];
-          double w1 = u[2] * vv[0] - u[0] * vv[2];
-          double w2 = u[0] * vv[1] - u[1] * vv[0];
-          double ww = w0 * w0 + w1 * w1 + w2 * w2;
-          double rw = (li.p0[0] - lj.p0[0]) * w0 + (li.p0[1] - lj.p0[1]) * w1 +
-              (li.p0[2] - lj.p0[2]) * w2;
-          if (rw * rw > d_cut_sq * ww && ww > 1.0e-8 * dot3(u, u) * dot3(vv, vv)) continue;
-        }
+        if (segi && segj && !lines_within(li, lj, d_cut_sq)) continue;
 
         // closest points, always computed in the same order (by tag of the lower bead, then
         // by position) so that the two owners of a two-bead fragment decide its half alike
@@ -529,7 +522,7 @@ class PairFibreContact : public Pair {
     pvector[0] = ncontact;
     pvector[1] = noverlap;
     pvector[2] = overlap_sum;
-    pvector[3] = (double) (prune > 0.0 ? inner_j.size() : trim_j.size());
+    pvector[3] = (double) inner_j.size();
     pvector[4] = (double) inner_builds;
 
     if (vflag_fdotr) virial_fdotr_compute();
@@ -539,7 +532,7 @@ class PairFibreContact : public Pair {
   {
     double bytes = Pair::memory_usage();
     bytes += (double) nmax * (2 * sizeof(int) + sizeof(Piece) + sizeof(Line));
-    bytes += (double) (trim_start.capacity() + trim_j.capacity()) * sizeof(int);
+    bytes += (double) (cell_head.capacity() + cell_next.capacity()) * sizeof(int);
     bytes += (double) (inner_start.capacity() + inner_j.capacity()) * sizeof(int);
     bytes += (double) xref.capacity() * sizeof(double);
     return bytes;
@@ -563,7 +556,7 @@ class PairFibreContact : public Pair {
   double zeta_stab = -1.0;    // bead drag for the friction stabilisation (off if <= 0)
   double cut_bead = 1.0, e_shift = 0.0, small_len2 = 0.0, ex_cut = 0.0;
   bool shift_force = false;
-  double prune = 0.0;    // inner-list margin M (0: visit the trimmed list)
+  double prune = 0.0;    // pair-list margin M (0: rebuild the list at every step)
   FibreContactJacobian jac;    // filled when fix fibre/implicit asks for it
   int seg_index;
 
@@ -571,18 +564,18 @@ class PairFibreContact : public Pair {
   int *fwd, *bwd;    // closest image of tag+1 / tag-1 (-1 if absent), cached per build
   std::vector<Piece> pieces;
   std::vector<Line> lines;
-  // trimmed list (CSR over the half list's i atoms): the pairs whose bounding spheres are
-  // within d_cut + (2 + 2 ext) skin at the last build and that are not excluded; rebuilt with
-  // the neighbour list
-  std::vector<int> trim_start, trim_j;
-  bigint trim_stamp = -1;
-  // inner list (CSR like the trimmed list, a subsequence of it, so the force sums keep their
-  // order) and the reference state it was built at: positions of all atoms, box h and origin
+  // the pair list (CSR over the owned atoms) and the reference state it was built at:
+  // positions of all atoms, box h and origin; the cell list it was built with
   std::vector<int> inner_start, inner_j;
   std::vector<double> xref;
   double href[6] = {1.0, 1.0, 1.0, 0.0, 0.0, 0.0}, lo_ref[3] = {0.0, 0.0, 0.0};
   bool inner_valid = false;
   bigint inner_builds = 0;
+  bigint list_stamp = -1;
+  int list_nall = -1;
+  std::vector<int> cell_head, cell_next, sorted;    // cell list: CSR starts, cell per atom
+  std::vector<double> soa;    // per binned atom, sorted by cell: centre and radius
+  std::vector<char> missing;
   bigint partner_stamp;
   int partner_nall;
 
@@ -736,100 +729,163 @@ class PairFibreContact : public Pair {
     return ok;
   }
 
-  // The pairs of the half list that can interact before the next rebuild. Between builds each
-  // pair's relative displacement stays below the skin (what the neighbour list itself relies
-  // on). A piece centre is a convex combination of its two beads, so it moves by < skin
-  // relative to another centre, and a radius (span/2 |bond|, span <= 1 + 2 ext) changes by
-  // < (1/2 + ext) skin: |c_i - c_j| - rad_i - rad_j changes by < (2 + 2 ext) skin.
-  // Exclusions are fixed between builds (indices and i_seg do not change): applied here once.
-  void build_trim(double **x, tagint *tag)
+  // Whether piece j's centre lies above piece i's (z, then y, then x): for an owned-ghost pair
+  // exactly one of the pair and its periodic twin (centres shifted by a lattice vector) passes.
+  static bool above(const double *cj, const double *ci)
   {
-    const int inum = list->inum;
-    const int *ilist = list->ilist;
-    const int *numneigh = list->numneigh;
-    int **firstneigh = list->firstneigh;
-    const double margin = d_cut + (2.0 + 2.0 * ext) * neighbor->skin;
-    const double cut_list = cut_bead + neighbor->skin;
-    const double cut_list_sq = cut_list * cut_list;
-    const Piece *P = pieces.data();
-    trim_start.resize(inum + 1);
-    trim_j.clear();
-    for (int ii = 0; ii < inum; ii++) {
-      trim_start[ii] = (int) trim_j.size();
-      int i = ilist[ii];
-      const Piece &pi = P[i];
-      if (pi.kind == OWN_NONE) continue;
-      if (pi.kind == OWN_MISSING)
-        error->one(FLERR, "pair fibre/contact: bonded partner of atom {} not found", tag[i]);
-      const bool segi = is_segment(pi.kind);
-      const int *jl = firstneigh[i];
-      const int jnum = numneigh[i];
-      for (int jj = 0; jj < jnum; jj++) {
-        int j = jl[jj] & NEIGHMASK;
-        const Piece &pj = P[j];
-        if (pj.kind == OWN_NONE) continue;
-        if (pj.kind == OWN_MISSING) {
-          double dx = x[i][0] - x[j][0], dy = x[i][1] - x[j][1], dz = x[i][2] - x[j][2];
-          if (dx * dx + dy * dy + dz * dz < cut_list_sq)
-            error->one(FLERR,
-                       "pair fibre/contact: bonded partner of ghost atom {} not present; set "
-                       "comm_modify cutoff >= 3*l_max + d_cut + skin = {:.8g}",
-                       tag[j], cut_bead + neighbor->skin + l_max);
-          continue;
-        }
-        double cx = pi.c[0] - pj.c[0], cy = pi.c[1] - pj.c[1], cz = pi.c[2] - pj.c[2];
-        double rr = pi.rad + pj.rad + margin;
-        if (cx * cx + cy * cy + cz * cz >= rr * rr) continue;
-        // exclusions (the copies must be chain neighbours, i.e. the very same atom indices):
-        // the two halves of one segment, segments sharing a bead, segments one bonded
-        // segment apart
-        if (segi && is_segment(pj.kind)) {
-          if (pi.lo == pj.lo && pi.hi == pj.hi) continue;
-          if (pi.hi == pj.lo || pj.hi == pi.lo) continue;
-          if (pi.hifwd == pj.lo || pj.hifwd == pi.lo) continue;
-        }
-        trim_j.push_back(j);
-      }
-    }
-    trim_start[inum] = (int) trim_j.size();
-    trim_stamp = neighbor->ncalls;
+    if (cj[2] != ci[2]) return cj[2] > ci[2];
+    if (cj[1] != ci[1]) return cj[1] > ci[1];
+    return cj[0] > ci[0];
   }
 
-  // Keep the trimmed pairs whose exact piece distance is below d_cut + prune; remember the
-  // positions and the box they were judged at.
-  void build_inner(int nall, double **x)
+  // The pair list: for every owned piece, the partners within d_cut + prune (exact piece
+  // distance), found through a cell list over the centres of all owned and ghost pieces.
+  void build_pairs(int nall, double **x, tagint *tag)
   {
-    const int inum = list->inum;
+    const int nlocal = atom->nlocal;
     const double reach = d_cut + prune, reach_sq = reach * reach;
     const Piece *P = pieces.data();
     const Line *Ln = lines.data();
-    inner_start.resize(inum + 1);
-    inner_j.clear();
-    for (int ii = 0; ii < inum; ii++) {
-      inner_start[ii] = (int) inner_j.size();
-      const int i = list->ilist[ii];
-      const Piece &pi = P[i];
-      for (int jj = trim_start[ii]; jj < trim_start[ii + 1]; jj++) {
-        const int j = trim_j[jj];
-        const Piece &pj = P[j];
-        // the bounding spheres give a lower bound of the distance: skip the exact one
-        double cx = pi.c[0] - pj.c[0], cy = pi.c[1] - pj.c[1], cz = pi.c[2] - pj.c[2];
-        double rr = pi.rad + pj.rad + reach;
-        if (cx * cx + cy * cy + cz * cz >= rr * rr) continue;
-        double s, t;
-        closest_params(Ln[i].p0, Ln[i].u, Ln[j].p0, Ln[j].u, small_len2, s, t);
-        double del[3];
-        for (int k = 0; k < 3; k++)
-          del[k] = Ln[i].p0[k] + s * Ln[i].u[k] - Ln[j].p0[k] - t * Ln[j].u[k];
-        if (dot3(del, del) < reach_sq) inner_j.push_back(j);
+    // A ghost whose partner is absent has no piece, and one far out in the ghost shell may see
+    // only a wrong image of its partner (a piece longer than l_max): both are binned at the
+    // bead, and are an error only within the bead distance 2 l_max + d_cut + skin of an owned
+    // bead, where comm_modify cutoff >= 3 l_max + d_cut + skin promises the partner.
+    const double promise_sq = (cut_bead + neighbor->skin) * (cut_bead + neighbor->skin);
+    const double lmax_sq = l_max * l_max;
+    std::vector<char> &miss = missing;
+    miss.assign(nall, 0);
+    double rmax = 0.0, lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+    for (int a = 0; a < nall; a++) {
+      const int k = P[a].kind;
+      if (k == OWN_NONE) continue;
+      if (k == OWN_MISSING && a < nlocal)
+        error->one(FLERR, "pair fibre/contact: bonded partner of atom {} not found", tag[a]);
+      if (k == OWN_MISSING) miss[a] = 1;
+      if (a >= nlocal && is_segment(k)) {
+        const double len = 2.0 * P[a].rad / P[a].span;
+        if (len * len > lmax_sq) miss[a] = 1;
+      }
+      const double *c = miss[a] ? x[a] : P[a].c;
+      if (!miss[a] && P[a].rad > rmax) rmax = P[a].rad;
+      for (int d = 0; d < 3; d++) {
+        if (c[d] < lo[d]) lo[d] = c[d];
+        if (c[d] > hi[d]) hi[d] = c[d];
       }
     }
-    inner_start[inum] = (int) inner_j.size();
+    // cells of half the widest reach, searched two cells out: ~40 % fewer candidates than
+    // cells of the full reach; the centres sorted by cell, contiguous (the candidate test
+    // streams through them)
+    const double width = 0.5 * (2.0 * rmax + reach);
+    int nb[3];
+    double inv[3];
+    for (int d = 0; d < 3; d++) {
+      double ext_d = hi[d] > lo[d] ? hi[d] - lo[d] : 0.0;
+      nb[d] = (int) (ext_d / width);
+      if (nb[d] < 1) nb[d] = 1;
+      if (nb[d] > 1024) nb[d] = 1024;
+      inv[d] = nb[d] / (ext_d > 0.0 ? ext_d * (1.0 + 1.0e-12) : 1.0);
+    }
+    auto cell_of = [&](const double *c) {
+      int b3[3];
+      for (int d = 0; d < 3; d++) {
+        int bb = (int) ((c[d] - lo[d]) * inv[d]);
+        b3[d] = bb < 0 ? 0 : (bb >= nb[d] ? nb[d] - 1 : bb);
+      }
+      return ((size_t) b3[2] * nb[1] + b3[1]) * nb[0] + b3[0];
+    };
+    const size_t ncell = (size_t) nb[0] * nb[1] * nb[2];
+    cell_head.assign(ncell + 1, 0);    // CSR start of each cell
+    cell_next.assign(nall, -1);        // each atom's cell (-1: not binned)
+    for (int a = 0; a < nall; a++) {
+      if (P[a].kind == OWN_NONE) continue;
+      const size_t c = cell_of(miss[a] ? x[a] : P[a].c);
+      cell_next[a] = (int) c;
+      cell_head[c + 1]++;
+    }
+    for (size_t c = 0; c < ncell; c++) cell_head[c + 1] += cell_head[c];
+    const int nbin = cell_head[ncell];
+    sorted.resize(nbin);
+    soa.resize(4 * (size_t) nbin);
+    {
+      std::vector<int> fill(cell_head.begin(), cell_head.end() - 1);
+      for (int a = 0; a < nall; a++) {
+        if (cell_next[a] < 0) continue;
+        const int m = fill[cell_next[a]]++;
+        sorted[m] = a;
+        const double *c = miss[a] ? x[a] : P[a].c;
+        soa[4 * m] = c[0];
+        soa[4 * m + 1] = c[1];
+        soa[4 * m + 2] = c[2];
+        soa[4 * m + 3] = miss[a] ? -1.0 : P[a].rad;    // -1: a bead without its piece
+      }
+    }
+
+    inner_start.assign(nlocal + 1, 0);
+    inner_j.clear();
+    for (int i = 0; i < nlocal; i++) {
+      inner_start[i] = (int) inner_j.size();
+      const Piece &pi = P[i];
+      if (pi.kind == OWN_NONE) continue;
+      const bool segi = is_segment(pi.kind);
+      const size_t ci = cell_next[i];
+      const int bx = (int) (ci % nb[0]), by = (int) ((ci / nb[0]) % nb[1]), bz = (int) (ci / ((size_t) nb[0] * nb[1]));
+      const double reach_i = pi.rad + reach;
+      for (int z = bz - 2; z <= bz + 2; z++) {
+        if (z < 0 || z >= nb[2]) continue;
+        for (int y = by - 2; y <= by + 2; y++) {
+          if (y < 0 || y >= nb[1]) continue;
+          const size_t row = ((size_t) z * nb[1] + y) * nb[0];
+          const int x0 = bx - 2 < 0 ? 0 : bx - 2, x1 = bx + 2 >= nb[0] ? nb[0] - 1 : bx + 2;
+          for (int m = cell_head[row + x0]; m < cell_head[row + x1 + 1]; m++) {
+            const double *q = &soa[4 * m];
+            const double cx = pi.c[0] - q[0], cy = pi.c[1] - q[1], cz = pi.c[2] - q[2];
+            const double d2 = cx * cx + cy * cy + cz * cz;
+            if (q[3] >= 0.0) {
+              // the bounding spheres give a lower bound of the distance
+              const double rr = reach_i + q[3];
+              if (d2 >= rr * rr) continue;
+            }
+            const int j = sorted[m];
+            if (j == i) continue;
+            const Piece &pj = P[j];
+            if (miss[j]) {
+              // within the bead distance for which the comm cutoff promises the partner
+              double bx2 = x[i][0] - x[j][0], by2 = x[i][1] - x[j][1], bz2 = x[i][2] - x[j][2];
+              if (bx2 * bx2 + by2 * by2 + bz2 * bz2 < promise_sq)
+                error->one(FLERR,
+                           "pair fibre/contact: bonded partner of ghost atom {} not present; set "
+                           "comm_modify cutoff >= 3*l_max + d_cut + skin = {:.8g}",
+                           tag[j], cut_bead + neighbor->skin + l_max);
+              continue;
+            }
+            if (j < nlocal ? j < i : !above(pj.c, pi.c)) continue;
+            // exclusions (the copies must be chain neighbours, i.e. the very same atom
+            // indices): the two halves of one segment, segments sharing a bead, segments one
+            // bonded segment apart
+            if (segi && is_segment(pj.kind)) {
+              if (pi.lo == pj.lo && pi.hi == pj.hi) continue;
+              if (pi.hi == pj.lo || pj.hi == pi.lo) continue;
+              if (pi.hifwd == pj.lo || pj.hifwd == pi.lo) continue;
+            }
+            if (!lines_within(Ln[i], Ln[j], reach_sq)) continue;
+            double s, t;
+            closest_params(Ln[i].p0, Ln[i].u, Ln[j].p0, Ln[j].u, small_len2, s, t);
+            double del[3];
+            for (int k = 0; k < 3; k++) del[k] = Ln[i].p0[k] + s * Ln[i].u[k] - Ln[j].p0[k] - t * Ln[j].u[k];
+            if (dot3(del, del) < reach_sq) inner_j.push_back(j);
+          }
+        }
+      }
+      std::sort(inner_j.begin() + inner_start[i], inner_j.end());
+    }
+    inner_start[nlocal] = (int) inner_j.size();
     xref.resize(3 * (size_t) nall);
     for (int a = 0; a < nall; a++)
       for (int k = 0; k < 3; k++) xref[3 * a + k] = x[a][k];
     for (int k = 0; k < 6; k++) href[k] = domain->h[k];
     for (int k = 0; k < 3; k++) lo_ref[k] = domain->boxlo[k];
+    list_stamp = neighbor->ncalls;
+    list_nall = nall;
     inner_valid = true;
     inner_builds++;
   }

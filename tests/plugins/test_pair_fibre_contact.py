@@ -1406,11 +1406,12 @@ def _pair_set(sysm, reach):
 @pytest.mark.parametrize("rate,margin", [(0.0, 0.2 * D), (150.0, 0.2 * D), (150.0, 2.0 * D), (600.0, 0.5 * D)])
 def test_pruned_list_gives_the_same_trajectory(tmp_path, plugin_so, rate, margin):
     """Sheared overdamped dynamics of a dense tilted cell (bonds, bending, friction, box flips
-    at the fast rate) with and without the inner list. Left-out pairs are provably beyond
-    d_cut and the inner list keeps the trimmed list's order, so every force sum, and hence
-    the trajectory, must be bit-for-bit the same. The run must have rebuilt the inner list,
-    less often than every step, and pairs that started farther than d_cut + M must have come
-    into contact (otherwise the test would not exercise the rebuild trigger)."""
+    at the fast rate) with the pair list rebuilt exactly at every step (prune 0) and with the
+    pruned list of margin M. Left-out pairs are provably beyond d_cut and each piece's partners
+    are visited in index order, so every force sum, and hence the trajectory, must be
+    bit-for-bit the same. The pruned run must have rebuilt its list, less often than every
+    step, and pairs that started farther than d_cut + M must have come into contact
+    (otherwise the test would not exercise the rebuild trigger)."""
     rng = np.random.default_rng(23)
     sysm = dense_system(rng, nfib=45, maxbeads=7)
     dc = 2.5 * D
@@ -1431,12 +1432,12 @@ def test_pruned_list_gives_the_same_trajectory(tmp_path, plugin_so, rate, margin
     full, pruned = out[0.0], out[margin]
     assert np.array_equal(full["X"], pruned["X"]), np.abs(full["X"] - pruned["X"]).max()
     # (at the fast rate the box corners rebuild the bead list itself every few steps)
-    assert 2 <= pruned["builds"] < steps, pruned["builds"]
-    assert pruned["listed"] < full["listed"]
+    assert 2 <= pruned["builds"] < steps <= full["builds"], (pruned["builds"], full["builds"])
+    assert pruned["listed"] >= full["listed"]
     end = System(full["box"], full["X"], sysm.mol, sysm.bonds)
     new = _pair_set(end, dc) - _pair_set(sysm, dc + margin)
-    print(f"rate {rate:g}/s, M = {margin / D:.1f} D: {pruned['builds']:.0f} inner builds in {steps} steps, "
-          f"{pruned['listed']:.0f} of {full['listed']:.0f} trimmed pairs listed, {len(new)} pairs came into contact")
+    print(f"rate {rate:g}/s, M = {margin / D:.1f} D: {pruned['builds']:.0f} list builds in {steps} steps, "
+          f"{pruned['listed']:.0f} pairs listed ({full['listed']:.0f} within d_cut), {len(new)} pairs came into contact")
     assert new, "no pair entered the cutoff from beyond d_cut + M: the test does not exercise the trigger"
 
 
