@@ -28,7 +28,8 @@
 // chain; a chain is cut where a bond crosses to a ghost, which leaves block Jacobi there);
 // J p is applied interaction by interaction on owned and ghost atoms, with a forward
 // communication of p and a reverse one of J p per iteration (so MPI runs are the same code).
-// Convergence: |r| <= tol |b| (default 1e-6), at most maxiter iterations (default 500; not
+// The solve starts from the last step's displacement (matched by atom ID). Convergence:
+// |r| <= tol |b| (default 1e-6), at most maxiter iterations (default 500; not
 // converging there is an error, which names the cause). The solve and the move run in
 // final_integrate (forces complete, ghost positions consistent with them), just before fix
 // deform's affine remap at the end of the step, so that every output sees a state of the
@@ -319,6 +320,9 @@ class FixFibreImplicit : public Fix {
   FibreContactJacobian *jac = nullptr;
   std::vector<double> sol, r, z, p, q, diag, pinv, ublk, ywork;
   std::vector<int> chain_atoms, chain_start;    // owned atoms by chain (CSR)
+  std::vector<tagint> prev_tag;    // the last step's displacement by atom ID (warm start)
+  std::vector<double> prev_sol;
+  double prev_dt = 0.0;
   double *cvec = nullptr;    // the vector being communicated
   int comm_mode = COMM_VEC;
   std::vector<BondLink> bonds;
@@ -698,6 +702,14 @@ class FixFibreImplicit : public Fix {
     int it = 0;
     double res = 0.0;
     if (bnorm > 0.0) {
+      // start from the last step's displacement (the non-affine motion changes little from
+      // step to step): r = b - A delta_prev
+      if (warm_start(nlocal)) {
+        forward(sol.data());
+        apply_A(sol.data(), q.data());
+        for (int i = 0; i < 3 * nlocal; i++) r[i] -= q[i];
+        for (int i = nlocal; i < nall; i++) sol[3 * i] = sol[3 * i + 1] = sol[3 * i + 2] = 0.0;
+      }
       precondition(r.data(), z.data());
       std::copy(z.begin(), z.begin() + 3 * nlocal, p.begin());
       double rz = dot_local(r.data(), z.data());
@@ -726,11 +738,39 @@ class FixFibreImplicit : public Fix {
                    maxiter, update->ntimestep, res, tol);
       }
     }
+    // remember the displacement by atom ID for the next step's start
+    prev_tag.resize(nlocal);
+    prev_sol.resize(3 * (size_t) nlocal);
+    for (int i = 0; i < nlocal; i++) {
+      prev_tag[i] = atom->tag[i];
+      for (int k = 0; k < 3; k++) prev_sol[3 * i + k] = sol[3 * i + k];
+    }
+    prev_dt = dt;
     last_iter = it;
     last_res = res;
     if (it > max_iter_seen) max_iter_seen = it;
     iter_sum += it;
     nsolve++;
+  }
+
+  // sol = the previous step's displacement, matched by atom ID (scaled to this step); false
+  // if there is none
+  bool warm_start(int nlocal)
+  {
+    if (prev_tag.empty() || prev_dt <= 0.0) return false;
+    const double scale = update->dt / prev_dt;
+    tagint *tag = atom->tag;
+    int *mask = atom->mask;
+    bool any = false;
+    const int n = (int) prev_tag.size();
+    for (int m = 0; m < n; m++) {
+      // same order unless LAMMPS re-sorted or migrated the atoms
+      int i = (m < nlocal && tag[m] == prev_tag[m]) ? m : atom->map(prev_tag[m]);
+      if (i < 0 || i >= nlocal || !(mask[i] & groupbit)) continue;
+      for (int k = 0; k < 3; k++) sol[3 * i + k] = scale * prev_sol[3 * m + k];
+      any = true;
+    }
+    return any;
   }
 
   static void invert3(const double *m, double *out)

@@ -70,3 +70,28 @@ def test_couette_with_breakage_breaks_the_same_joints_on_two_ranks(tmp_path):
     dt_check = min(t for t in a.values())  # the first check
     assert max(abs(a[k] - b[k]) for k in a) <= 3 * dt_check + 1e-9
     assert sum(a[k] == b[k] for k in a) >= 0.9 * len(a)
+
+
+def test_implicit_step_on_two_ranks_follows_the_serial_run(tmp_path):
+    """The implicit step's solve (CG through LAMMPS' forward and reverse communication) and its
+    shear-aware re-neighbouring under MPI: the dense cell's beads end where the serial run's
+    do, to the solver tolerance amplified by the contacts, and the same joints break."""
+    def run(name, ranks):
+        cmd = [sys.executable, "-m", "fibrelammps.cli", "run", "couette", "--quiet", "--out", str(tmp_path / name),
+               "--set", "run.duration=0.02 s", "--set", "run.output_interval=0.01 s",
+               "--set", "numerics.integrator=implicit", "--set", "run.timestep=1e-4 s",
+               "--set", "numerics.implicit_tolerance=1e-10",
+               "--set", "breakage.model=critical", "--set", "breakage.critical_radius=300 um"]
+        if ranks > 1:
+            cmd = [str(MPIRUN if MPIRUN.exists() else shutil.which("mpirun")), "-np", str(ranks), *cmd]
+        r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600,
+                           env={**os.environ, "OMP_NUM_THREADS": "1"})
+        assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+        return tmp_path / name
+
+    a, b = run("s", 1), run("m", 2)
+    pa, pb = read_dump(a / "traj.lammpsdump").positions(), read_dump(b / "traj.lammpsdump").positions()
+    moved = np.max(np.linalg.norm(pa[-1] - pa[0], axis=-1))
+    assert moved > 1e-3  # the cell did move
+    assert np.max(np.abs(pa - pb)) < 1e-6 * max(moved, 1e-3)
+    assert (a / "breaks.csv").read_text() == (b / "breaks.csv").read_text()
