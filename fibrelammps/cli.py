@@ -1,4 +1,4 @@
-"""Command line: ``fibrelammps run|config|scenes|build-plugins``."""
+"""Command line: ``fibrelammps run|resume|config|scenes|keys|build-plugins``."""
 
 from __future__ import annotations
 
@@ -10,8 +10,12 @@ from pathlib import Path
 
 from .config import SCHEMA, ConfigError, parse_set, resolve
 
+#: exit statuses (README "Exit statuses"); a run stopped by a signal after writing its
+#: checkpoint exits with 128 + the signal number, as shells report it (130 SIGINT, 143 SIGTERM)
+EXIT_DONE = 0
 EXIT_BAD_INPUT = 2
 EXIT_UNSTABLE = 3
+EXIT_SIGNAL_BASE = 128
 
 
 def _resolve(target: str | None, sets: list[str]):
@@ -63,30 +67,63 @@ def cmd_build_plugins(args) -> int:
     return 0
 
 
-def cmd_run(args) -> int:
-    from .engine import Simulation
-    from .rundir import default_run_dir, is_complete
-
-    cfg = _resolve(args.target, args.set)
-    out = Path(args.out) if args.out else default_run_dir(cfg)
-    if is_complete(out) and not args.force:
-        print(f"{out}: a complete run with these parameters exists (use --force to run again)")
-        return 0
-    sim = Simulation(cfg, run_dir=out, progress=not args.quiet)
+def _announce(sim, cfg, out) -> None:
     m = sim.model
-    if sim.rundir.rank == 0:
-        note = getattr(sim.scene, "scale_note", lambda cfg: "")(cfg)
-        if note:
-            print(note, flush=True)
-        print(
+    note = getattr(sim.scene, "scale_note", lambda cfg: "")(cfg)
+    if note:
+        print(note, flush=True)
+    print(
         f"scene {cfg.values['scene']}: {sim.topology.n_atoms} segments in "
         f"{int(sim.topology.molecule.max())} fibres; dt = {m.dt:.3g} s "
         f"({m.timestep.limiting}-limited), {m.n_steps} steps -> {out}",
         flush=True,
-        )
+    )
+
+
+def _interrupted_run(out: Path, cfg) -> bool:
+    """Whether ``out`` has an interrupted run to continue (says so); refuses other settings."""
+    from . import checkpoint as ckpt
+    from .config import flatten
+    from .rundir import find_partial
+
+    found = find_partial(out)
+    if found is None:
+        return False
+    final, partial = found
+    point = ckpt.find(partial)
+    if point is None:
+        _say(f"{out}: an interrupted run without a checkpoint is there; starting it again")
+        return False
+    saved = (partial / "config.toml").read_text() if (partial / "config.toml").exists() else ""
+    if saved != cfg.to_toml():
+        from .config import tomllib
+
+        a, b = flatten(tomllib.loads(saved)) if saved else {}, flatten(tomllib.loads(cfg.to_toml()))
+        keys = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+        raise ConfigError(f"{out}: holds an interrupted run with other settings ({', '.join(keys[:4])}); continue it "
+                          f"with 'fibrelammps resume {out}', or start again with --force")
+    info = ckpt.info(point)
+    _say(f"{out}: continuing the interrupted run from its checkpoint at step {info.get('step')} "
+         f"(t = {info.get('time_s', 0):.6g} s, written {info.get('written')})")
+    return True
+
+
+def _say(msg: str) -> None:
+    from .rundir import mpi_rank_size
+
+    if mpi_rank_size()[0] == 0:
+        print(msg, flush=True)
+
+
+def _run(cfg, out: Path, quiet: bool, resume: bool) -> int:
+    from .engine import Simulation
+
+    sim = Simulation(cfg, run_dir=out, progress=not quiet, resume=resume)
+    if sim.rundir.rank == 0:
+        _announce(sim, cfg, out)
     path = sim.run()
     if sim.rundir.rank != 0:
-        return 0
+        return EXIT_DONE
     summary = json.loads((path / "summary.json").read_text())
     c = summary.get("contacts")
     closest = ""
@@ -98,7 +135,37 @@ def cmd_run(args) -> int:
         f"({summary['segment_steps_per_s']:.3g} segment-steps/s), max bond strain "
         f"{100 * summary['max_bond_strain']:.2f} %{closest}; results in {path}"
     )
-    return 0
+    return EXIT_DONE
+
+
+def cmd_run(args) -> int:
+    from .rundir import default_run_dir, is_complete
+
+    cfg = _resolve(args.target, args.set)
+    out = Path(args.out) if args.out else default_run_dir(cfg)
+    if is_complete(out) and not args.force:
+        print(f"{out}: a complete run with these parameters exists (use --force to run again)")
+        return EXIT_DONE
+    resume = not args.force and _interrupted_run(out, cfg)
+    return _run(cfg, out, args.quiet, resume)
+
+
+def cmd_resume(args) -> int:
+    from .rundir import find_partial, is_complete
+
+    out = Path(args.run_dir)
+    found = find_partial(out)
+    if found is None:
+        if is_complete(out):
+            print(f"{out}: the run is complete; nothing to resume")
+            return EXIT_DONE
+        raise ConfigError(f"{out}: no interrupted run here (nor in .{out.name}.partial beside it)")
+    final, partial = found
+    if not (partial / "config.toml").exists():
+        raise ConfigError(f"{partial}: has no config.toml; start the run again with 'fibrelammps run'")
+    cfg = resolve(file=partial / "config.toml")
+    resume = _interrupted_run(final, cfg)
+    return _run(cfg, final, args.quiet, resume)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -115,6 +182,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--force", action="store_true", help="run again even if a complete run exists")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.set_defaults(func=cmd_run)
+    rs = sub.add_parser("resume", help="continue an interrupted run from its checkpoint")
+    rs.add_argument("run_dir", help="the run directory (as 'run' names it, or its .<name>.partial)")
+    rs.add_argument("--quiet", action="store_true", help="no progress bar")
+    rs.set_defaults(func=cmd_resume)
     c = sub.add_parser("config", help="print the fully resolved config")
     target(c)
     c.set_defaults(func=cmd_config)
@@ -136,11 +207,19 @@ def main(argv=None) -> int:
         print(f"fibrelammps: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Exception as exc:
-        from .engine import SimulationUnstable
+        from .diagnosis import SimulationUnstable
+        from .lock import RunLocked
+        from .operations import RunInterrupted
 
         if isinstance(exc, SimulationUnstable):
             print(f"fibrelammps: run stopped: {exc}", file=sys.stderr)
             return EXIT_UNSTABLE
+        if isinstance(exc, RunInterrupted):
+            print(f"fibrelammps: {exc}", file=sys.stderr)
+            return EXIT_SIGNAL_BASE + exc.signum
+        if isinstance(exc, RunLocked):
+            print(f"fibrelammps: error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
         raise
 
 

@@ -50,6 +50,7 @@ class Field:
     hi: float | None = None
     choices: tuple = ()
     auto: bool = False  # the string "auto" is allowed
+    off: bool = False  # the string "off" is allowed
     physics: bool = True  # part of the run's identity (hash)
 
 
@@ -102,6 +103,8 @@ SCHEMA: dict[str, Field] = {
     "run.duration": Field("quantity", "1 s", "simulated time", dim="s", positive=True),
     "run.timestep": Field("quantity", "auto", "time step, or 'auto' (derived from the stability limits)", dim="s", positive=True, auto=True),
     "run.output_interval": Field("quantity", "0.05 s", "interval between dump frames and length records", dim="s", positive=True, physics=False),
+    "run.checkpoint_interval": Field("interval", "10 min", "checkpoints for resuming: a wall time ('10 min'), a number of steps (5000 or '5000 steps'), or 'off' (only on SIGTERM/SIGINT)", physics=False),
+    "run.wall_time_limit": Field("quantity", "off", "refuse a run whose estimated wall time (beads x steps at the serial speed measured here) exceeds this, or 'off'", dim="s", positive=True, off=True, physics=False),
     "run.seed": Field("int", 12345, "random seed (placement, strengths)", nonnegative=True),
     # numerics
     "numerics.safety": Field("float", 0.5, "time step as a fraction of the smallest stability limit", lo=0.0, hi=1.0),
@@ -118,6 +121,8 @@ def _fmt_allowed(f: Field) -> str:
         allowed = f"a quantity with units of {ureg(f.dim).dimensionality} such as '{f.default if f.default != 'auto' else '1 ' + f.dim}'"
         if f.auto:
             allowed += " or 'auto'"
+        if f.off:
+            allowed += " or 'off'"
         return allowed
     if f.kind == "choice":
         return "one of " + ", ".join(repr(c) for c in f.choices)
@@ -125,12 +130,16 @@ def _fmt_allowed(f: Field) -> str:
         return "'auto'/'centre' or a list of three lengths such as ['2 mm', '2 mm', '2 mm']"
     if f.kind == "ratios":
         return "'auto' or three positive numbers"
+    if f.kind == "interval":
+        return "a wall time such as '10 min', a positive number of steps such as 5000 or '5000 steps', or 'off'"
     return {"int": "an integer", "float": "a number", "bool": "true or false", "str": "a string"}[f.kind]
 
 
 def _parse_quantity(key: str, f: Field, value: Any) -> pint.Quantity | str:
     if f.auto and value == "auto":
         return "auto"
+    if f.off and value == "off":
+        return "off"
     if isinstance(value, bool) or not isinstance(value, (str, int, float)):
         raise ConfigError(f"{key}: expected {_fmt_allowed(f)}, got {value!r}")
     if isinstance(value, (int, float)):
@@ -211,6 +220,27 @@ def _parse_vector(key: str, value: Any):
     return [_parse_quantity(f"{key}[{i}]", f, v) for i, v in enumerate(value)]
 
 
+def _parse_interval(key: str, f: Field, value: Any):
+    """("steps", n), ("wall", seconds) or None ('off')."""
+    if value in ("off", "none"):
+        return None
+    if isinstance(value, str):
+        words = value.split()
+        if len(words) == 2 and words[1] in ("step", "steps") or len(words) == 1 and words[0].isdigit():
+            if not words[0].lstrip("+-").isdigit():
+                raise ConfigError(f"{key}: {value!r} is not a whole number of steps; expected {_fmt_allowed(f)}")
+            value = int(words[0])
+    if isinstance(value, int) and not isinstance(value, bool):
+        if value <= 0:
+            raise ConfigError(f"{key}: must be a positive number of steps, got {value!r}")
+        return ("steps", value)
+    try:
+        q = _parse_quantity(key, Field("quantity", "10 min", "", dim="s", positive=True), value)
+    except ConfigError:
+        raise ConfigError(f"{key}: expected {_fmt_allowed(f)}, got {value!r}") from None
+    return ("wall", float(q.to("s").magnitude))
+
+
 def parse_value(key: str, value: Any):
     """Validate one value; return its parsed form (pint Quantity, number, ...)."""
     f = SCHEMA[key]
@@ -229,6 +259,8 @@ def parse_value(key: str, value: Any):
                 or not all(isinstance(a, (int, float)) and not isinstance(a, bool) and a > 0 for a in value)):
             raise ConfigError(f"{key}: expected 'auto' or three positive numbers like [2, 1, 1], got {value!r}")
         return [float(a) for a in value]
+    if f.kind == "interval":
+        return _parse_interval(key, f, value)
     if f.kind == "str":
         if not isinstance(value, str):
             raise ConfigError(f"{key}: expected a string, got {value!r}")

@@ -1,80 +1,42 @@
-"""The engine: renders the input, drives LAMMPS through its Python module in chunks,
-applies our Python callbacks, and keeps all of our own run state in one place.
+"""The engine: renders the input, starts LAMMPS (fresh or from a checkpoint) and runs the loop
+that drives it in chunks and calls the operations (:mod:`fibrelammps.operations`) at their
+intervals.
 
-Data flow: config -> model -> scene topology -> rendered input -> LAMMPS -> run dir.
+Data flow: config -> model -> scene topology -> rendered input -> LAMMPS -> run dir. The loop
+knows only steps, phases of the shear-rate schedule and the operations' wishes; everything
+else (breakage, writers, rotational friction, checks, progress, checkpoints) is an operation.
 """
 
 from __future__ import annotations
 
-import math
 import os
 import time
 import warnings
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
+from . import checkpoint as ckpt
 from . import templates as tpl
 from ._lammps import new_lammps
 from .config import Config, ConfigError
+from .diagnosis import SimulationUnstable, diagnose
+from .lock import RunLock
 from .model import Model, build_model
-from .physics.hydro import RotationalFrictionForce
+from .operations import (BREAK_COLUMNS, CONTACT_COLUMNS, LENGTH_COLUMNS, BreakageCheck, BreaksWriter,
+                         CheckpointWriter, ContactCensus, DumpFile, LengthsWriter, Operation, ProgressBar,
+                         PythonRotationalFriction, RunInterrupted, StabilityCheck, length_averages)
 from .plugins import load_commands
+from .resources import check_resources
 from .rundir import RunDir, default_run_dir, now_iso, provenance, write_atomic, write_json
 from .scenes import SCENES
 from .scenes.base import Topology
+from .signals import SignalCatcher
+from .system import FibreSystem
 
-
-class SimulationUnstable(RuntimeError):
-    """The run left the stable regime; the message says why and what to change."""
-
-
-@dataclass
-class RunState:
-    """Everything of ours that evolves during a run (a checkpoint captures this whole).
-
-    Attributes
-    ----------
-    step : int
-        Steps completed.
-    bonds : (nb, 2) int array
-        Current bonds as 0-based bead ids (tag - 1).
-    rng : numpy Generator
-        The run's random stream (after placement).
-    records : list of dict
-        Rows of lengths.csv.
-    max_bond_strain : float
-        Largest bond strain seen at any output, dimensionless.
-    messages : list of str
-        Warnings and notes of the run.
-    """
-
-    step: int = 0
-    bonds: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), int))
-    rng: np.random.Generator | None = None
-    records: list = field(default_factory=list)
-    max_bond_strain: float = 0.0
-    messages: list = field(default_factory=list)
-    strengths: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per joint (bead id), mm
-    angles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), int))
-    breaks: list = field(default_factory=list)  # rows of breaks.csv
-    last_joint_alpha: np.ndarray | None = None  # joint angles at the previous check, rad
-    max_joint_change: float = 0.0  # largest change of a joint angle between two checks, rad
-    contact_rows: list = field(default_factory=list)  # rows of contacts.csv
-    warned: set = field(default_factory=set)  # kinds of once-per-run warnings already given
-
-
-CONTACT_COLUMNS = ("time_s", "min_between_D", "min_image_D", "n_pairs_below_0.9D", "n_pairs_below_0.5D",
-                   "n_contacts", "max_pair_force_uN", "contact_dt_limit_s")
-
-
-def length_averages(lengths: np.ndarray) -> tuple[int, float, float]:
-    """(count, Ln = sum L / n, Lw = sum L^2 / sum L)."""
-    n = len(lengths)
-    s = float(np.sum(lengths))
-    return n, s / n, float(np.sum(lengths**2)) / s
+__all__ = ["Simulation", "SimulationUnstable", "RunInterrupted", "scene_model", "length_averages",
+           "CONTACT_COLUMNS", "LENGTH_COLUMNS", "BREAK_COLUMNS"]
 
 
 def scene_model(cfg: Config) -> Model:
@@ -101,34 +63,67 @@ class Simulation:
         Use these bead chains instead of building the scene's (custom geometries).
     extra_commands : list of str, optional
         LAMMPS commands added after the model's fixes (loads, clamps, probes).
+    operations : list of Operation, optional
+        Operations added to the scene's (called at their intervals; saved in checkpoints).
+    resume : bool
+        Continue the interrupted run in the run directory from its checkpoint (if it has one).
     """
 
     def __init__(self, cfg: Config, run_dir: Path | str | None = None, progress: bool = True, lammps_args=None,
-                 topology=None, extra_commands=None):
+                 topology=None, extra_commands=None, operations=(), resume: bool = False):
         self.cfg = cfg
         self.scene = SCENES[cfg.values["scene"]]
         self.model: Model = scene_model(cfg)
         self.rundir = RunDir(Path(run_dir) if run_dir else default_run_dir(cfg))
-        self.progress = progress
         self.lammps_args = list(lammps_args or [])
-        self.state = RunState(rng=np.random.default_rng(self.model.seed))
-        self.topology = topology if topology is not None else self.scene.build(cfg, self.model, self.state.rng)
         self.extra_commands = list(extra_commands or [])
-        self.state.bonds = self.topology.bonds.copy()
-        self.state.angles = self.topology.angles.copy()
-        self.state.strengths = self.model.breakage.strengths(self.topology.n_atoms, self.state.rng)
-        self.state.messages += self.model.timestep.warnings
-        self._contact = self.scene.contact_parameters(cfg, self.model)  # None: no contacts to census
-        self._contacts_fh = None
-        self.lmp = None
-        self._rotfric: RotationalFrictionForce | None = None
-        self._tag_index = None
-        self.started = None
-        self._rate_now = self.model.phases()[0]["rate"]
+        self.resume = resume
         if self.rundir.size > 1 and self.rotfric_kind == "python":
             raise ConfigError(
                 "hydro.rotational_friction_fix: the 'python' fix runs serial only; use 'plugin' under MPI"
             )
+        if topology is None:
+            check_resources(cfg, self.model, self.rundir.final)  # before anything is allocated
+        rng = np.random.default_rng(self.model.seed)
+        self.topology = topology if topology is not None else self.scene.build(cfg, self.model, rng)
+        m = self.model
+        self.system = FibreSystem(self.topology, m.rotational.c_r if m.rotational else 0.0)
+        strengths = m.breakage.strengths(self.topology.n_atoms, rng)
+        self.messages: list[str] = list(m.timestep.warnings)
+        self.warned: set = set()
+        self.step = 0
+        self.phase = 0
+        self.lmp = None
+        self.signals = SignalCatcher()
+        self.resumed_at: list[int] = []
+        self._wall_before = 0.0  # wall time of earlier sessions of this run, s
+        self._setup = True
+        self._rate_now = m.phases()[0]["rate"]
+        self.started = None
+        self.operations = self._scene_operations(rng, strengths, progress) + list(operations)
+        self.operations.sort(key=lambda op: op.order)  # stable: equal orders keep their order
+        names = [op.name for op in self.operations]
+        if len(set(names)) != len(names):
+            raise ValueError(f"operation names must be unique (checkpoint keys): {names}")
+
+    def _scene_operations(self, rng, strengths, progress) -> list[Operation]:
+        m = self.model
+        ops: list[Operation] = [StabilityCheck(), DumpFile(), LengthsWriter(m.output_every)]
+        if self.rotfric_kind == "python":
+            ops.append(PythonRotationalFriction(m.drag.zeta))
+        if m.breakage.active:
+            ops += [BreakageCheck(m.breakage, m.breakage_every, m.extras["breakage_start"], strengths, rng),
+                    BreaksWriter()]
+        contact = self.scene.contact_parameters(self.cfg, m)
+        if contact is not None:
+            ops.append(ContactCensus(m.output_every, contact))
+        ops += [ProgressBar(progress), CheckpointWriter(self.cfg.values["run.checkpoint_interval"], m.output_every,
+                                                        self.signals)]
+        return ops
+
+    def operation(self, name: str) -> Operation | None:
+        """The operation of that name, or None."""
+        return next((op for op in self.operations if op.name == name), None)
 
     # ------------------------------------------------------------------ input
     @property
@@ -174,6 +169,14 @@ class Simulation:
     def render_input(self) -> str:
         return tpl.render(self.scene.template, **self.template_context())
 
+    def _resume_setup(self, restart_file: str) -> str:
+        """The set-up that reads a checkpoint: the phase it stopped in comes first."""
+        ctx = self.template_context()
+        ctx["phases"] = ctx["phases"][self.phase:]
+        ctx["restart_file"] = restart_file
+        setup, _ = tpl.split_run(tpl.render(self.scene.template, **ctx))
+        return setup
+
     def write_inputs(self, folder: Path) -> str:
         m = self.model
         text = self.render_input()
@@ -185,317 +188,227 @@ class Simulation:
         write_atomic(folder / "config.toml", self.cfg.to_toml())
         return text
 
-    # --------------------------------------------------------------- callbacks
+    # --------------------------------------------------------------- helpers
     def current_topology(self) -> Topology:
         """The scene's beads with the bonds and angles that remain now (after breaks)."""
-        t = self.topology
-        return Topology(t.positions, t.molecule, self.state.bonds, self.state.angles, t.box, t.bead_mass)
-
-    def _box(self) -> tuple:
-        lo, hi, xy, yz, xz, _, _ = self.lmp.extract_box()
-        return (hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2], xy, xz, yz)
-
-    def _rotfric_callback(self, caller, ntimestep, nlocal, tag, x, fext):
-        # atoms are reordered by LAMMPS (sorting, migration): index them by tag
-        idx = np.empty(self.topology.n_atoms, dtype=np.int64)
-        idx[np.asarray(tag[:nlocal]) - 1] = np.arange(nlocal)
-        f = self.lmp.numpy.extract_atom("f")[:nlocal]
-        xs = np.asarray(x[:nlocal])
-        fr_by_tag = self._rotfric.forces(xs[idx], f[idx], self._box(), self.shear_rate_now)
-        fext[:nlocal] = fr_by_tag[np.asarray(tag[:nlocal]) - 1]
+        return self.system.current()
 
     @property
     def shear_rate_now(self) -> float:
         """Shear rate of the current phase, 1/s."""
         return self._rate_now
 
-    # --------------------------------------------------------------- running
-    def _start_lammps(self, folder: Path, setup: str):
-        self.lmp = new_lammps(log=folder / "log.lammps", args=["-var", "driver", "1"] + self.lammps_args)
-        self.lmp.commands_string(setup)
-        if self.rotfric_kind == "python":
-            rotc = self.current_topology().bond_rotational_friction(self.model.rotational.c_r)
-            self._rotfric = RotationalFrictionForce(self.model.drag.zeta, self.state.bonds, rotc[self.state.bonds[:, 0]])
-            self.lmp.set_fix_external_callback("rotfric", self._rotfric_callback, None)
+    def request_setup(self) -> None:
+        """Make the next chunk re-run LAMMPS' set-up (after a topology change or a checkpoint)."""
+        self._setup = True
 
-    def _check(self, t: float, x: np.ndarray | None = None) -> float:
-        """Stability check: finite positions, bond strain bounded; returns the largest strain.
+    def warn_once(self, kind: str, msg: str) -> None:
+        """Warn (and note in summary.json) the first time a kind of problem shows in a run."""
+        if kind in self.warned:
+            return
+        self.warned.add(kind)
+        self.messages.append(msg)
+        warnings.warn(msg, stacklevel=3)
 
-        Measured on the gathered positions with the minimum image (LAMMPS' own bond/local
-        compute between runs sees ghost images one deform remap behind).
+    def contact_dt_limit(self) -> float | None:
+        """The contact step limit measured at the last output, s (None without contacts)."""
+        census = self.operation("contacts")
+        return census.last_dt_limit if census is not None else None
+
+    def agree(self, value: int) -> int:
+        """The largest ``value`` over all ranks (serial: ``value``). Collective.
+
+        Each rank puts its value on its own atoms through an internal variable; a reduce over
+        the atoms is LAMMPS' allreduce.
         """
-        from .physics.hydro import minimum_image
+        if self.rundir.size == 1:
+            return value
+        self.lmp.set_internal_variable("fl_flag", float(value))
+        return int(round(self.lmp.extract_compute("fl_agree", 0, 0)))
 
-        if x is None:
-            x = self._positions_by_tag()
-        if not np.all(np.isfinite(x)):
-            raise SimulationUnstable(
-                f"positions became non-finite at t = {t:.6g} s; reduce run.timestep "
-                f"(stability limit {self.model.timestep.stability_limit:.3g} s)"
-            )
-        b = self.state.bonds
-        if len(b) == 0:
-            return 0.0
-        r = np.linalg.norm(minimum_image(x[b[:, 1]] - x[b[:, 0]], self._box()), axis=1)
-        strain = float(np.max(np.abs(r / self.model.segment_length - 1.0)))
-        if strain > 0.25 or not math.isfinite(strain):
-            raise SimulationUnstable(
-                f"a bond stretched by {100 * strain:.0f} % at t = {t:.6g} s: the run went unstable; reduce "
-                f"run.timestep (stability limit {self.model.timestep.stability_limit:.3g} s) or "
-                f"numerics.safety (now {self.model.timestep.safety:g})"
-            )
-        return strain
-
-    def _record(self, t: float) -> dict:
-        n, ln, lw = length_averages(self.current_topology().fragment_lengths(self.model.segment_length))
-        row = {"time_s": t, "n_fibres": n, "Ln_mm": ln, "Lw_mm": lw}
-        self.state.records.append(row)
-        return row
-
+    # --------------------------------------------------------------- running
     def run(self) -> Path:
-        """Run the scene to the end; return the final run directory."""
-        from tqdm import tqdm
+        """Run the scene to the end (or continue it from its checkpoint); return the final run
+        directory. Raises SimulationUnstable, RunInterrupted (checkpoint written) or RunLocked."""
+        lock = RunLock(self.rundir.final, self.rundir.rank, self.rundir.size).acquire()
+        if lock.note and self.rundir.rank == 0:
+            print(f"fibrelammps: note: {lock.note}", flush=True)
+        try:
+            return self._run_locked(lock)
+        finally:
+            lock.release()
 
-        m = self.model
+    def _run_locked(self, lock: RunLock) -> Path:
+        if self.rundir.rank != 0:
+            lock.wait_ready()
+        found = ckpt.find(self.rundir.path) if self.resume else None
         self.started = now_iso()
-        folder = self.rundir.create()
-        text = self.write_inputs(folder)
-        setup, _ = tpl.split_run(text)
-        for w in self.state.messages:
-            warnings.warn(w, stacklevel=2)
+        folder = self.rundir.create(fresh=found is None)
+        lock.mark_ready()
+        if found is not None:
+            self._restore(ckpt.load(found))
+        else:
+            self.write_inputs(folder)
+        for w in self.messages if found is None else self.model.timestep.warnings:
+            warnings.warn(w, stacklevel=3)
         status = "failed"
-        t0 = time.perf_counter()
-        root = self.rundir.rank == 0
-        lengths_fh = open(folder / "lengths.csv" if root else os.devnull, "w")
-        lengths_fh.write("time_s,n_fibres,Ln_mm,Lw_mm\n")
-        contacts_fh = None
-        if self._contact is not None:
-            contacts_fh = open(folder / "contacts.csv" if root else os.devnull, "w")
-            contacts_fh.write(",".join(CONTACT_COLUMNS) + "\n")
-        self._contacts_fh = contacts_fh
-        breaks_fh = None
-        if m.breakage.active:
-            breaks_fh = open(folder / "breaks.csv" if root else os.devnull, "w")
-            breaks_fh.write("time_s,fibre,atom_a,atom_b,joint_atom,radius_um\n")
-        bar = tqdm(total=m.duration, disable=not (self.progress and root), desc=f"{self.scene.name}",
-                   bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g} s simulated [{elapsed}<{remaining}]")
+        self._t_session = t0 = time.perf_counter()
         cwd = os.getcwd()
         try:
-            os.chdir(folder)  # the input names its files relative to the run directory
-            self._start_lammps(folder, setup)
-            self._write_record(lengths_fh, self._record(0.0))
-            self._census(0.0)
-            every = m.output_every
-            for k, ph in enumerate(m.phases()):
-                if self.state.step >= ph["stop"]:
-                    continue
-                self._start_phase(k, ph)
-                self._run_phase(ph, every, lengths_fh, bar, breaks_fh)
+            with self.signals:
+                os.chdir(folder)  # the input names its files relative to the run directory
+                for op in self.operations:
+                    op.prepare(self, resumed=found is not None)
+                self._start_lammps(folder, found)
+                for op in self.operations:
+                    op.start(self, resumed=found is not None)
+                self._loop()
             status = "complete"
         except SimulationUnstable:
             status = "unstable"
             raise
+        except RunInterrupted:
+            status = "interrupted"
+            raise
         finally:
             os.chdir(cwd)
-            bar.close()
-            lengths_fh.close()
-            for fh in (breaks_fh, contacts_fh):
-                if fh is not None:
-                    fh.close()
-            wall = time.perf_counter() - t0
-            self._finish(folder, status, wall)
+            for op in self.operations:
+                op.close(status)
+            self._finish(folder, status, self._wall_before + time.perf_counter() - t0)
             if self.lmp is not None:
                 self.lmp.close()
                 self.lmp = None
-            if status != "complete":
+            if status not in ("complete", "interrupted"):
                 self.final_path = self.rundir.fail(status)
+        if self.rundir.rank == 0:
+            ckpt.discard(folder)  # a complete run has nothing to continue
         self.final_path = self.rundir.commit()
         return self.final_path
 
-    def _start_phase(self, k: int, ph: dict) -> None:
-        """Switch the shear rate (a new fix deform measures tilt from the phase start)."""
-        self._rate_now = ph["rate"]
-        if k > 0:
-            self.lmp.command("unfix flow")
-            self.lmp.command(f"fix flow all deform 1 xy erate {ph['rate']:.12g} remap x flip yes")
-        self._phase_fresh = True
+    def _start_lammps(self, folder: Path, found: Path | None) -> None:
+        args = ["-var", "driver", "1"] + self.lammps_args
+        if found is None:
+            setup, _ = tpl.split_run(self.render_input())
+            self.lmp = new_lammps(log=folder / "log.lammps", args=args)
+        else:
+            setup = self._resume_setup(os.path.relpath(found / ckpt.RESTART, folder))
+            self.lmp = new_lammps(log=None, args=args)
+            self.lmp.command(f"log {folder / 'log.lammps'} append")
+        self.system.lmp = self.lmp
+        try:
+            self.lmp.commands_string(setup)
+            if found is not None:
+                self.system.scatter_positions(self._positions)
+            for op in self.operations:
+                self.lmp.commands_list(op.lammps_commands(self, resumed=found is not None))
+            if self.rundir.size > 1:  # see agree(); defined before the first run's init
+                self.lmp.commands_list(["variable fl_flag internal 0", "variable fl_flag_atom atom v_fl_flag",
+                                        "compute fl_agree all reduce max v_fl_flag_atom"])
+        except Exception as exc:
+            raise self._lammps_error(exc, self.step) from None
 
-    def _run_phase(self, ph: dict, every: int, lengths_fh, bar, breaks_fh=None) -> None:
-        m = self.model
-        while self.state.step < ph["stop"]:
-            # chunks end at outputs, breakage checks and the phase end
-            n = min(every - self.state.step % every, ph["stop"] - self.state.step)
-            if m.breakage.active:
-                n = min(n, m.breakage_every - self.state.step % m.breakage_every)
-            pre = "yes" if self._phase_fresh else "no"
-            self._phase_fresh = False
+    def _loop(self) -> None:
+        """Run chunk by chunk; a chunk ends where an operation or the phase schedule asks."""
+        from .operations import Context
+
+        phases = self.model.phases()
+        total = self.model.n_steps
+        while self.step < total:
+            k = next(i for i, ph in enumerate(phases) if self.step < ph["stop"])
+            if k != self.phase:
+                self._switch_phase(k, phases[k])
+            ph = phases[k]
+            stops = [ph["stop"]] + [op.next_stop(self.step) for op in self.operations]
+            stop = min(s for s in stops if s is not None)
+            pre = "yes" if self._setup else "no"
+            self._setup = False
             try:
-                self.lmp.command(f"run {n} start {ph['start']} stop {ph['stop']} pre {pre} post no")
-            except Exception as exc:  # LAMMPS' own error: lost or stretched-apart atoms
-                t_fail = (self.state.step + n) * m.dt
-                first = str(exc).splitlines()[0]
-                if "l_max" in first:  # the contact style's bond-length guard: too soft bonds
-                    advice = ("contacts stretched a bond past 1.1 segment lengths: lower numerics.max_bond_strain "
-                              f"(now {self.cfg.values['numerics.max_bond_strain']:g}; stiffer bonds) or contact.A")
-                else:
-                    advice = (f"the run went unstable: reduce run.timestep (stability limit "
-                              f"{self.model.timestep.stability_limit:.3g} s) or numerics.safety")
-                raise SimulationUnstable(f"LAMMPS stopped before t = {t_fail:.6g} s ({first}); {advice}") from None
-            self.state.step += n
-            t = self.state.step * m.dt
-            x = self._positions_by_tag()
-            self.state.max_bond_strain = max(self.state.max_bond_strain, self._check(t, x))
-            if m.breakage.active and self.state.step % m.breakage_every == 0 and t >= m.extras["breakage_start"] - 1e-12:
-                if self._break_joints(t, breaks_fh, x):
-                    self._phase_fresh = True  # LAMMPS drops the deleted bonds at its next set-up
-            if self.state.step % every == 0:
-                self._write_record(lengths_fh, self._record(t))
-                self._census(t, x)
-            bar.update(min(t, m.duration) - bar.n)
+                self.lmp.command(f"run {stop - self.step} start {ph['start']} stop {ph['stop']} pre {pre} post no")
+            except Exception as exc:  # LAMMPS' own error: lost or stretched-apart atoms, a style's guard
+                raise self._lammps_error(exc, stop) from None
+            self.step = stop
+            ctx = Context(self, stop)
+            for op in self.operations:
+                if op.due(stop):
+                    op(ctx)
 
-    # --------------------------------------------------------------- breakage
-    def _positions_by_tag(self) -> np.ndarray:
-        """All bead positions ordered by tag, on every rank (collective)."""
-        n = self.topology.n_atoms
-        raw = self.lmp.gather_atoms("x", 1, 3)
-        return np.ctypeslib.as_array(raw, shape=(n * 3,)).reshape(n, 3).copy()
+    def _switch_phase(self, k: int, ph: dict) -> None:
+        """Switch the shear rate (a new fix deform measures tilt from the phase start)."""
+        self.phase = k
+        self._rate_now = ph["rate"]
+        self.lmp.command("unfix flow")
+        self.lmp.command(f"fix flow all deform 1 xy erate {ph['rate']:.12g} remap x flip yes")
+        self._setup = True
 
-    def _break_joints(self, t: float, breaks_fh, x: np.ndarray) -> int:
-        """Cut the joints (beads) whose radius of curvature is below their strength; return the count."""
-        from .physics.breakage import bead_angles
+    def _lammps_error(self, exc: Exception, step: int) -> SimulationUnstable:
+        import re
 
-        st = self.state
-        if len(st.bonds) == 0:
-            return 0
-        alpha = bead_angles(x, st.bonds, self._box())
-        if st.last_joint_alpha is not None and len(st.last_joint_alpha) == len(alpha):
-            st.max_joint_change = max(st.max_joint_change, float(np.max(np.abs(alpha - st.last_joint_alpha))))
-        joints, cut = self.model.breakage.select(alpha, st.strengths, st.bonds, st.rng)
-        if len(cut) == 0:
-            st.last_joint_alpha = alpha
-            return 0
-        l = self.model.segment_length
-        for j, k in zip(joints, cut):
-            a, b = (int(v) for v in st.bonds[k])
-            row = {"time_s": t, "fibre": int(self.topology.molecule[a]), "atom_a": a + 1, "atom_b": b + 1,
-                   "joint_atom": int(j) + 1, "radius_um": 1e3 * l / alpha[j]}
-            st.breaks.append(row)
-            breaks_fh.write(f"{t:.10g},{row['fibre']},{a + 1},{b + 1},{j + 1},{row['radius_um']:.6g}\n")
-        breaks_fh.flush()
-        pairs = st.bonds[cut]
-        keep = np.ones(len(st.bonds), bool)
-        keep[cut] = False
-        st.bonds = st.bonds[keep]
-        # the beads of a cut bond lose their angle, so their angle changes by definition: measure
-        # the next change from the angles of the new bond set
-        st.last_joint_alpha = bead_angles(x, st.bonds, self._box())
-        self._delete_bonds(pairs)
-        return len(cut)
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        at = re.search(r"at step (\d+)", first)  # LAMMPS names the step for lost bond atoms
+        step = int(at.group(1)) if at else step
+        return diagnose(f"LAMMPS stopped ({first})", step, self.model, self.cfg, self.contact_dt_limit())
 
-    def _delete_bonds(self, pairs: np.ndarray) -> None:
-        """Delete bonds (0-based bead pairs) and the angles across them, in LAMMPS and here."""
-        st = self.state
-        cmds = []
-        drop = np.zeros(len(st.angles), bool)
-        for a, b in pairs:
-            cmds += [f"group fl_brk id {a + 1} {b + 1}", "delete_bonds fl_brk bond 1 remove", "group fl_brk delete"]
-            hit = (np.sum((st.angles == a) | (st.angles == b), axis=1) == 2) & ~drop
-            for i, j, k in st.angles[hit]:
-                cmds += [f"group fl_brk id {i + 1} {j + 1} {k + 1}", "delete_bonds fl_brk angle 1 remove",
-                         "group fl_brk delete"]
-            drop |= hit
-        st.angles = st.angles[~drop]
-        # special lists follow the new topology (pair exclusions of the bonded neighbours):
-        # the last deletion rebuilds them
-        cmds[-2] += " special"
-        self.lmp.commands_list(cmds)
-        self._refresh_properties()
-
-    def _refresh_properties(self) -> None:
-        """Per-bead seg flags, rotational friction and fragment ids after a topology change."""
-        now = self.current_topology()
-        seg = now.segment_flags()
-        c_r = self.model.rotational.c_r if self.model.rotational else 0.0
-        rotc = now.bond_rotational_friction(c_r)
-        frag = now.fragment_ids()
-        nlocal = self.lmp.extract_setting("nlocal")
-        tags = np.asarray(self.lmp.numpy.extract_atom("id")[:nlocal]) - 1
-        for name, values in (("i_seg", seg), ("d_rotc", rotc), ("i_frag", frag)):
-            arr = self.lmp.numpy.extract_atom(name)
-            arr[:nlocal] = values[tags]
-        if self._rotfric is not None:
-            self._rotfric.set_bonds(self.state.bonds, rotc[self.state.bonds[:, 0]])
-
-    # --------------------------------------------------------------- contacts
-    def _census(self, t: float, x: np.ndarray | None = None) -> None:
-        """Closest approaches and the contact step limit at an output (contacts.csv)."""
-        from .physics.contacts import contact_census
-
-        c = self._contact
-        if c is None:
-            return
-        if x is None:
-            x = self._positions_by_tag()
-        if self.rundir.rank != 0:
-            return
-        cen = contact_census(x, self.state.bonds, self._box(), diameter=c["D"], A=c["A"], B=c["B"],
-                             d_cut=c["d_cut"], zeta=self.model.drag.zeta, ext=c["ext"], shift=c["shift"])
-        row = dict(zip(CONTACT_COLUMNS, (t, cen.min_between_D, cen.min_image_D, cen.n_below_0p9, cen.n_below_0p5,
-                                         cen.n_contacts, cen.max_pair_force_uN, cen.contact_dt_limit_s)))
-        self.state.contact_rows.append(row)
-        self._contacts_fh.write(",".join(f"{row[k]:.8g}" for k in CONTACT_COLUMNS) + "\n")
-        self._contacts_fh.flush()
-        if cen.n_below_0p5:
-            self._warn_once("leak", f"contacts do not hold: {cen.n_below_0p5} segment pairs closer than 0.5 D at "
-                            f"t = {t:.4g} s (closest {cen.min_D:.2f} D), fibres pass through each other; raise "
-                            f"contact.A (now {self.cfg.raw['contact.A']})")
-        # the measured limit is a Gershgorin bound (exact for an isolated pair): runs are stable
-        # somewhat above it, so warn from twice it on
-        if self.model.dt > 2.0 * cen.contact_dt_limit_s:
-            self._warn_once("step", f"the contact forces carried at t = {t:.4g} s (largest pair "
-                            f"{cen.max_pair_force_uN:.4g} uN) set a step limit of {cen.contact_dt_limit_s:.3g} s, "
-                            f"below half the step {self.model.dt:.3g} s: the run may go unstable; lower "
-                            f"numerics.safety or set run.timestep")
-
-    def _warn_once(self, kind: str, msg: str) -> None:
-        """Warn (and note in summary.json) the first time a kind of problem shows in a run."""
-        if kind in self.state.warned:
-            return
-        self.state.warned.add(kind)
-        self.state.messages.append(msg)
-        warnings.warn(msg, stacklevel=3)
-
-    def contact_summary(self) -> dict | None:
-        """Run-wide extremes of contacts.csv (None without contacts)."""
-        rows = self.state.contact_rows
-        if not rows:
-            return None
-        dt_lim = min(r["contact_dt_limit_s"] for r in rows)
-
-        def finite(v):
-            return v if math.isfinite(v) else None
-
-        out = {
-            "min_between_D": min(r["min_between_D"] for r in rows),
-            "min_image_D": min(r["min_image_D"] for r in rows),
-            "max_pairs_below_0.9D": max(r["n_pairs_below_0.9D"] for r in rows),
-            "max_pairs_below_0.5D": max(r["n_pairs_below_0.5D"] for r in rows),
-            "max_pair_force_uN": max(r["max_pair_force_uN"] for r in rows),
-            "min_contact_dt_limit_s": dt_lim,
-            "dt_over_contact_limit": self.model.dt / dt_lim,
-            "outputs": len(rows),
+    # ------------------------------------------------------------ checkpoints
+    def checkpoint_state(self) -> dict:
+        """Everything of ours a checkpoint holds (the LAMMPS state goes into its restart file)."""
+        return {
+            "step": self.step,
+            "time_s": self.step * self.model.dt,
+            "written": now_iso(),
+            "phase": self.phase,
+            "wall_s": self._wall_before + time.perf_counter() - self._t_session,
+            "started": self.started,
+            "messages": list(self.messages),
+            "warned": sorted(self.warned),
+            "resumed_at": list(self.resumed_at),
+            "config": self.cfg.to_toml(),
+            "system": self.system.state(),
+            "operations": {op.name: op.state() for op in self.operations},
         }
-        return {k: finite(float(v)) for k, v in out.items()}
 
-    def _write_record(self, fh, row):
-        fh.write(f"{row['time_s']:.10g},{row['n_fibres']},{row['Ln_mm']:.10g},{row['Lw_mm']:.10g}\n")
-        fh.flush()
+    def write_checkpoint(self) -> Path:
+        """Write a checkpoint of the run now (collective); the next chunk re-runs the set-up.
 
+        The positions are stored too, as LAMMPS holds them after write_restart: reading a
+        restart file maps them through box coordinates, which changes their last bits, and a
+        dense contact network amplifies that to visible differences within a few hundred steps.
+        """
+        root = self.rundir.rank == 0
+        new = ckpt.begin(self.rundir.path, root)
+        self.lmp.command(f"write_restart {new / ckpt.RESTART}")
+        self._setup = True  # write_restart re-initialised LAMMPS
+        state = self.checkpoint_state()
+        state["positions"] = self.system.positions()
+        return ckpt.finish(self.rundir.path, state, root)
+
+    def _restore(self, state: dict) -> None:
+        if state["config"] != self.cfg.to_toml():
+            raise ConfigError(f"{self.rundir.path}: its checkpoint was written with another config; resume it with "
+                              f"'fibrelammps resume {self.rundir.final}' or start again with --force")
+        self.started = state["started"]
+        self.step = int(state["step"])
+        self.phase = int(state["phase"])
+        self._rate_now = self.model.phases()[self.phase]["rate"]
+        self._wall_before = float(state["wall_s"])
+        self.messages = list(state["messages"])
+        self.warned = set(state["warned"])
+        self.resumed_at = list(state["resumed_at"]) + [self.step]
+        self.system.restore(state["system"])
+        self._positions = np.asarray(state["positions"], float)
+        saved = state["operations"]
+        missing = [op.name for op in self.operations if op.name not in saved]
+        if missing:
+            raise ConfigError(f"{self.rundir.path}: its checkpoint lacks the state of {', '.join(missing)}; "
+                              f"start again with --force")
+        for op in self.operations:
+            op.restore(saved[op.name])
+
+    # ----------------------------------------------------------------- summary
     def _finish(self, folder: Path, status: str, wall: float) -> None:
         m = self.model
         if self.rundir.rank != 0:
             return
-        steps = self.state.step
+        steps = self.step
         summary = {
             "status": status,
             "scene": self.scene.name,
@@ -507,17 +420,22 @@ class Simulation:
             "n_fibres_initial": int(self.topology.molecule.max()),
             "segment_steps_per_s": self.topology.n_atoms * steps / wall if wall > 0 else None,
             "mpi_ranks": self.rundir.size,
-            "max_bond_strain": self.state.max_bond_strain,
-            "n_breaks": len(self.state.breaks),
+            "max_bond_strain": 0.0,
+            "n_breaks": 0,
             "n_fibres_final": len(self.current_topology().fragment_lengths(m.segment_length)),
             "breakage_check_every_steps": m.breakage_every if m.breakage.active else None,
-            "breakage_max_joint_angle_change_per_check_rad": self.state.max_joint_change,
-            "contacts": self.contact_summary(),
+            "breakage_max_joint_angle_change_per_check_rad": 0.0,
+            "contacts": None,
+            "resumed_at_steps": self.resumed_at,
+        }
+        for op in self.operations:
+            summary.update(op.summary())
+        summary.update({
             "timestep_limits_s": m.timestep.limits,
             "timestep_limiting": m.timestep.limiting,
             "scene_info": self.topology.info,
-            "messages": self.state.messages,
-        }
+            "messages": self.messages,
+        })
         write_json(folder / "summary.json", summary)
         version = None
         if self.lmp is not None:

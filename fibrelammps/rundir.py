@@ -112,25 +112,28 @@ def default_run_dir(cfg, root: Path | str = "runs") -> Path:
 
 
 class RunDir:
-    """A run directory built under ``.<name>.tmp`` and moved to ``<name>`` when complete.
+    """A run directory built under ``.<name>.partial`` and moved to ``<name>`` when complete.
 
-    An existing complete run of the same name is never touched until the new one is
-    complete; a failed run is kept as ``<name>.failed`` for inspection.
+    The partial directory has a fixed name, so that an interrupted run is found again and
+    continued from its checkpoint. An existing complete run of the same name is never touched
+    until the new one is complete; an unstable or failed run is kept as ``<name>.unstable`` /
+    ``<name>.failed`` for inspection. Only rank 0 writes.
     """
 
     def __init__(self, final: Path):
         self.final = Path(final).absolute()
         self.rank, self.size = mpi_rank_size()
-        # every rank of one mpirun shares the launcher as parent: one temporary name for all
-        tag = os.getppid() if self.size > 1 else os.getpid()
-        self.tmp = self.final.with_name(f".{self.final.name}.tmp{tag}")
+        self.tmp = partial_dir(self.final)
 
     @property
     def path(self) -> Path:
         return self.tmp
 
-    def create(self) -> Path:
-        if self.size == 1 and self.tmp.exists():
+    def create(self, fresh: bool = True) -> Path:
+        """Make the partial directory (``fresh``: empty; else keep what an interrupted run left)."""
+        if self.rank != 0:
+            return self.tmp
+        if fresh and self.tmp.exists():
             shutil.rmtree(self.tmp)
         self.tmp.mkdir(parents=True, exist_ok=True)
         return self.tmp
@@ -155,6 +158,22 @@ class RunDir:
             shutil.rmtree(dest)
         os.replace(self.tmp, dest)
         return dest
+
+
+def partial_dir(final: Path) -> Path:
+    """Where the run of final directory ``final`` is built (and left when interrupted)."""
+    final = Path(final).absolute()
+    return final.with_name(f".{final.name}.partial")
+
+
+def find_partial(path: Path) -> tuple[Path, Path] | None:
+    """(final, partial) of an interrupted run named by its final or its partial directory."""
+    path = Path(path).absolute()
+    if path.name.startswith(".") and path.name.endswith(".partial") and path.is_dir():
+        return path.with_name(path.name[1:-len(".partial")]), path
+    if partial_dir(path).is_dir():
+        return path, partial_dir(path)
+    return None
 
 
 def is_complete(path: Path) -> bool:

@@ -87,7 +87,7 @@ def test_large_user_timestep_warns_and_an_unstable_run_stops_with_advice(tmp_pat
     cfg = make_cfg("single-fibre", fibres__length="1 mm", run__timestep="4e-4 s", run__duration="0.2 s",
                    run__output_interval="0.004 s")
     with pytest.warns(UserWarning, match="exceeds the stability limit"):
-        with pytest.raises(SimulationUnstable, match="reduce run.timestep"):
+        with pytest.raises(SimulationUnstable, match="run.timestep = 0.0004 s exceeds the 'bonds' stability limit"):
             run_sim(cfg, tmp_path / "bad")
     assert not (tmp_path / "bad").exists()
     kept = tmp_path / "bad.unstable"

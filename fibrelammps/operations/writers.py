@@ -1,0 +1,191 @@
+"""Writers: lengths.csv, breaks.csv, contacts.csv and the position in LAMMPS' dump."""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from .base import Context, Operation
+from .files import CsvFile, cut_back
+
+LENGTH_COLUMNS = ("time_s", "n_fibres", "Ln_mm", "Lw_mm")
+BREAK_COLUMNS = ("time_s", "fibre", "atom_a", "atom_b", "joint_atom", "radius_um")
+CONTACT_COLUMNS = ("time_s", "min_between_D", "min_image_D", "n_pairs_below_0.9D", "n_pairs_below_0.5D",
+                   "n_contacts", "max_pair_force_uN", "contact_dt_limit_s")
+
+
+def length_averages(lengths: np.ndarray) -> tuple[int, float, float]:
+    """(count, Ln = sum L / n, Lw = sum L^2 / sum L)."""
+    n = len(lengths)
+    s = float(np.sum(lengths))
+    return n, s / n, float(np.sum(lengths**2)) / s
+
+
+class _FileOperation(Operation):
+    """An operation that owns one CSV file."""
+
+    file: CsvFile
+
+    def prepare(self, sim, resumed: bool) -> None:
+        self.file.open(sim.rundir.path, sim.rundir.rank == 0)
+
+    def state(self) -> dict:
+        return {"file": self.file.state()}
+
+    def restore(self, state: dict) -> None:
+        self.file.restore(state["file"])
+
+    def close(self, status: str) -> None:
+        self.file.close()
+
+
+class LengthsWriter(_FileOperation):
+    """lengths.csv: number and number-/weight-average length of the fragments at every output."""
+
+    name = "lengths"
+    order = 40
+
+    def __init__(self, every: int):
+        self.every = every
+        self.file = CsvFile("lengths.csv", LENGTH_COLUMNS)
+
+    def start(self, sim, resumed: bool) -> None:
+        if not resumed:
+            self(Context(sim, 0))
+
+    def __call__(self, ctx: Context) -> None:
+        sim = ctx.sim
+        n, ln, lw = length_averages(sim.system.current().fragment_lengths(sim.model.segment_length))
+        self.file.write(f"{ctx.t:.10g},{n},{ln:.10g},{lw:.10g}")
+
+
+class BreaksWriter(_FileOperation):
+    """breaks.csv: the rows the breakage check reports in ``ctx.events['breaks']``."""
+
+    name = "breaks_file"
+    order = 30
+
+    def __init__(self):
+        self.file = CsvFile("breaks.csv", BREAK_COLUMNS)
+
+    def __call__(self, ctx: Context) -> None:
+        for r in ctx.events.get("breaks", ()):
+            self.file.write(f"{r['time_s']:.10g},{r['fibre']},{r['atom_a']},{r['atom_b']},{r['joint_atom']},"
+                            f"{r['radius_um']:.6g}")
+
+
+class ContactCensus(_FileOperation):
+    """contacts.csv: closest approaches and the contact step limit at every output; warns once
+    when contacts do not hold or the step exceeds twice the limit the forces carried set."""
+
+    name = "contacts"
+    order = 45
+
+    def __init__(self, every: int, params: dict):
+        self.every = every
+        self.params = params
+        self.file = CsvFile("contacts.csv", CONTACT_COLUMNS)
+        self.rows: list[dict] = []
+
+    def start(self, sim, resumed: bool) -> None:
+        self._dt = sim.model.dt
+        if not resumed:
+            self(Context(sim, 0))
+
+    def __call__(self, ctx: Context) -> None:
+        from ..physics.contacts import contact_census
+
+        sim, c = ctx.sim, self.params
+        x = ctx.x  # collective: before the rank test
+        if not ctx.root:
+            return
+        cen = contact_census(x, sim.system.bonds, sim.system.box(), diameter=c["D"], A=c["A"], B=c["B"],
+                             d_cut=c["d_cut"], zeta=sim.model.drag.zeta, ext=c["ext"], shift=c["shift"])
+        row = dict(zip(CONTACT_COLUMNS, (ctx.t, cen.min_between_D, cen.min_image_D, cen.n_below_0p9, cen.n_below_0p5,
+                                         cen.n_contacts, cen.max_pair_force_uN, cen.contact_dt_limit_s)))
+        self.rows.append({k: float(v) for k, v in row.items()})
+        self.file.write(",".join(f"{row[k]:.8g}" for k in CONTACT_COLUMNS))
+        if cen.n_below_0p5:
+            sim.warn_once("leak", f"contacts do not hold: {cen.n_below_0p5} segment pairs closer than 0.5 D at "
+                          f"t = {ctx.t:.4g} s (closest {cen.min_D:.2f} D), fibres pass through each other; raise "
+                          f"contact.A (now {sim.cfg.raw['contact.A']})")
+        # the measured limit is a Gershgorin bound (exact for an isolated pair): runs are stable
+        # somewhat above it, so warn from twice it on
+        if sim.model.dt > 2.0 * cen.contact_dt_limit_s:
+            sim.warn_once("step", f"the contact forces carried at t = {ctx.t:.4g} s (largest pair "
+                          f"{cen.max_pair_force_uN:.4g} uN) set a step limit of {cen.contact_dt_limit_s:.3g} s, "
+                          f"below half the step {sim.model.dt:.3g} s: the run may go unstable; lower "
+                          f"numerics.safety or set run.timestep")
+
+    @property
+    def last_dt_limit(self) -> float | None:
+        """The step limit the contact forces set at the last output, s."""
+        return self.rows[-1]["contact_dt_limit_s"] if self.rows else None
+
+    def state(self) -> dict:
+        return {**super().state(), "rows": list(self.rows)}
+
+    def restore(self, state: dict) -> None:
+        super().restore(state)
+        self.rows = [dict(r) for r in state["rows"]]
+
+    def summary(self) -> dict:
+        """Run-wide extremes of contacts.csv."""
+        rows = self.rows
+        if not rows:
+            return {"contacts": None}
+        dt_lim = min(r["contact_dt_limit_s"] for r in rows)
+
+        def finite(v):
+            return v if math.isfinite(v) else None
+
+        out = {
+            "min_between_D": min(r["min_between_D"] for r in rows),
+            "min_image_D": min(r["min_image_D"] for r in rows),
+            "max_pairs_below_0.9D": max(r["n_pairs_below_0.9D"] for r in rows),
+            "max_pairs_below_0.5D": max(r["n_pairs_below_0.5D"] for r in rows),
+            "max_pair_force_uN": max(r["max_pair_force_uN"] for r in rows),
+            "min_contact_dt_limit_s": dt_lim,
+            "dt_over_contact_limit": self._dt / dt_lim,
+            "outputs": len(rows),
+        }
+        return {"contacts": {k: finite(float(v)) for k, v in out.items()}}
+
+
+class DumpFile(Operation):
+    """Keeps the byte position of LAMMPS' trajectory dump, so that a resumed run cuts it back.
+
+    A new dump writes a frame when its first run starts on an output step; the resumed dump
+    is told to skip the frame that the file already holds (``dump_modify delay``).
+    """
+
+    name = "dump"
+    order = 5
+
+    def __init__(self, dump_id: str = "traj", filename: str = "traj.lammpsdump"):
+        self.dump_id = dump_id
+        self.filename = filename
+        self.size = 0
+
+    def prepare(self, sim, resumed: bool) -> None:
+        self.path = sim.rundir.path / self.filename
+        self.root = sim.rundir.rank == 0
+        if resumed and self.root and self.path.exists():
+            cut_back(self.path, self.size)
+
+    def lammps_commands(self, sim, resumed: bool) -> list[str]:
+        if not resumed:
+            return []
+        return [f"dump_modify {self.dump_id} append yes delay {sim.step + 1}"]
+
+    def __call__(self, ctx: Context) -> None:
+        if self.root:
+            self.size = os.path.getsize(self.path) if self.path.exists() else 0
+
+    def state(self) -> dict:
+        return {"bytes": self.size}
+
+    def restore(self, state: dict) -> None:
+        self.size = int(state["bytes"])

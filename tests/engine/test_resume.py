@@ -1,0 +1,272 @@
+"""Runs that survive: SIGKILL at random moments and resume, signals, the run lock, and an
+operation added without touching the loop."""
+
+import json
+import os
+import random
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import make_cfg
+from fibrelammps import checkpoint as ckpt
+from fibrelammps.engine import RunInterrupted, Simulation
+from fibrelammps.operations import Operation
+from fibrelammps.rundir import partial_dir
+
+MPIRUN = Path(sys.executable).with_name("mpirun")
+
+# a small packed couette cell whose joints break from the start (per-check draws use the RNG at
+# every check), with a checkpoint every 300 steps (the run has 8936)
+CELL = ["couette", "--quiet", "--set", "fibres.count=40", "--set", "fibres.length=0.5 mm",
+        "--set", "run.duration=0.008 s", "--set", "run.output_interval=0.001 s",
+        "--set", "breakage.model=probabilistic", "--set", "breakage.sampling=per_check",
+        "--set", "breakage.max_radius=600 um", "--set", "run.checkpoint_interval=300"]
+OUTPUTS = ("lengths.csv", "breaks.csv", "contacts.csv", "traj.lammpsdump")
+ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
+
+
+def _cli(out, *args, ranks=1):
+    cmd = [sys.executable, "-m", "fibrelammps.cli", "run", *args, "--out", str(out)]
+    if ranks > 1:
+        cmd = [str(MPIRUN if MPIRUN.exists() else shutil.which("mpirun")), "-np", str(ranks), *cmd]
+    return cmd
+
+
+def _run(cmd, cwd):
+    r = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=300, env=ENV)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    return r
+
+
+def _descendants(pid):
+    """pid and every process below it (mpirun's ranks sit in process groups of their own)."""
+    children = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        children.setdefault(int(fields[1]), []).append(int(stat.parent.name))
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo += children.get(p, [])
+    return out
+
+
+def _kill_tree(p):
+    for pid in _descendants(p.pid):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+
+
+def _kill_and_resume(tmp_path, name, seed, kills, ranks=1):
+    """SIGKILL the run at seeded random moments, rerun the same command each time; the stdout of
+    every start."""
+    rng = random.Random(seed)
+    ref = tmp_path / "ref"
+    t0 = time.monotonic()
+    _run(_cli(ref, *CELL, ranks=ranks), tmp_path)
+    wall = time.monotonic() - t0
+    said = []
+    for _ in range(kills):
+        p = subprocess.Popen(_cli(tmp_path / name, *CELL, ranks=ranks), cwd=tmp_path, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, env=ENV, start_new_session=True)
+        time.sleep(rng.uniform(0.2, 0.55) * wall)
+        _kill_tree(p)
+        out, _ = p.communicate()
+        said.append(out)
+    said.append(_run(_cli(tmp_path / name, *CELL, ranks=ranks), tmp_path).stdout)
+    return ref, tmp_path / name, said
+
+
+def _same_outputs(a, b):
+    for f in OUTPUTS:
+        assert (a / f).read_bytes() == (b / f).read_bytes(), f
+
+
+def test_killed_runs_resume_to_the_uninterrupted_result(tmp_path):
+    ref, out, said = _kill_and_resume(tmp_path, "killed", seed=12, kills=4)
+    assert sum("continuing the interrupted run from its checkpoint" in s for s in said) >= 2
+    assert len((ref / "breaks.csv").read_text().splitlines()) > 5  # joints did break
+    _same_outputs(ref, out)  # byte for byte: no row lost or doubled, the same trajectory
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "complete" and summary["resumed_at_steps"]
+    assert not (out / "checkpoint").exists() and not partial_dir(out).exists()
+    assert not (tmp_path / f".{out.name}.lock").exists()
+
+
+@pytest.mark.skipif(not MPIRUN.exists() and not shutil.which("mpirun"), reason="no mpirun")
+def test_killed_runs_resume_under_two_ranks(tmp_path):
+    ref, out, said = _kill_and_resume(tmp_path, "killed", seed=5, kills=2, ranks=2)
+    assert any("continuing the interrupted run" in s for s in said)
+    assert json.loads((out / "summary.json").read_text())["mpi_ranks"] == 2
+    _same_outputs(ref, out)
+
+
+def test_same_config_and_seed_give_identical_files(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    _run(_cli(a, *CELL), tmp_path)
+    _run(_cli(b, *CELL, "--set", "run.checkpoint_interval=10 min"), tmp_path)  # wall-time checkpoints
+    for f in ("lengths.csv", "breaks.csv"):
+        assert (a / f).read_bytes() == (b / f).read_bytes(), f
+    assert len((a / "breaks.csv").read_text().splitlines()) > 5
+
+
+# ------------------------------------------------------------------ signals
+SHEAR = ["shear-cell", "--quiet", "--set", "run.duration=1.5 s", "--set", "run.output_interval=0.05 s",
+         "--set", "run.checkpoint_interval=off"]
+
+
+@pytest.mark.parametrize("sig,status", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_writes_a_checkpoint_and_exits_with_its_status(tmp_path, sig, status):
+    out = tmp_path / "run"
+    p = subprocess.Popen(_cli(out, *SHEAR), cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=ENV)
+    assert p.stdout.readline().startswith("scene shear-cell")  # set up, running
+    time.sleep(1.0)
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == status, err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and f"interrupted by signal {int(sig)}" in lines[0]
+    assert "fibrelammps resume" in lines[0] and "Traceback" not in err
+    part = partial_dir(out)
+    point = ckpt.find(part)
+    assert point is not None and ckpt.info(point)["step"] > 0
+    assert json.loads((part / "summary.json").read_text())["status"] == "interrupted"
+    if sig == signal.SIGTERM:  # and it continues to the end
+        r = subprocess.run([sys.executable, "-m", "fibrelammps.cli", "resume", str(out), "--quiet"], cwd=tmp_path,
+                           capture_output=True, text=True, timeout=600, env=ENV)
+        assert r.returncode == 0, r.stderr
+        assert "continuing the interrupted run" in r.stdout
+        rows = (out / "lengths.csv").read_text().splitlines()
+        times = [float(row.split(",")[0]) for row in rows[1:]]
+        assert len(times) == 31 and np.allclose(np.diff(times), 0.05)  # every row once
+
+
+# --------------------------------------------------------------------- lock
+def test_a_live_lock_refuses_a_second_writer(tmp_path):
+    out = tmp_path / "run"
+    lock = tmp_path / ".run.lock"
+    lock.write_text(f"{socket.gethostname()} {os.getpid()}\n")  # this test process is alive
+    r = subprocess.run(_cli(out, *SHEAR), cwd=tmp_path, capture_output=True, text=True, timeout=300, env=ENV)
+    assert r.returncode == 2
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "another fibrelammps run" in lines[0] and str(os.getpid()) in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".run.lock"]  # nothing written
+
+
+def test_a_stale_lock_is_taken_over_with_a_note(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    (tmp_path / ".run.lock").write_text(f"{socket.gethostname()} {dead.pid}\n")
+    r = subprocess.run(_cli(tmp_path / "run", "shear-cell", "--quiet", "--set", "run.duration=0.05 s",
+                            "--set", "run.output_interval=0.05 s"),
+                       cwd=tmp_path, capture_output=True, text=True, timeout=300, env=ENV)
+    assert r.returncode == 0, r.stderr
+    assert "took over a stale lock" in r.stdout and f"pid {dead.pid} is gone" in r.stdout
+    assert not (tmp_path / ".run.lock").exists()
+
+
+# ---------------------------------------------------- an operation of our own
+class Stopper(Operation):
+    """Sends this process SIGTERM at one step (a signal at a known moment)."""
+
+    name = "stopper"
+    order = 95
+
+    def __init__(self, at):
+        self.every = at
+        self.at = at
+
+    def __call__(self, ctx):
+        if ctx.step == self.at:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+
+class CountFragments(Operation):
+    """A test's own operation: counts fragments at every breakage check, and checks that the
+    per-bead properties LAMMPS holds (i_seg, d_rotc, i_frag) follow the topology."""
+
+    name = "fragments"
+
+    def __init__(self, every):
+        self.every = every
+        self.counts = []
+        self.properties_ok = True
+
+    def __call__(self, ctx):
+        system = ctx.sim.system
+        self.counts.append((ctx.step, int(system.current().fragment_ids().max())))
+        held, want = system.lammps_properties(), system.properties()
+        self.properties_ok &= all(np.array_equal(held[k], want[k]) for k in want)
+
+    def state(self):
+        return {"counts": self.counts}
+
+    def restore(self, state):
+        self.counts = [tuple(c) for c in state["counts"]]
+
+
+def test_an_added_operation_runs_and_is_checkpointed_without_loop_changes(tmp_path):
+    cfg = make_cfg("couette", fibres__count=40, fibres__length="0.5 mm", run__duration="0.004 s",
+                   run__output_interval="0.001 s", breakage__model="critical", breakage__critical_radius="250 um",
+                   run__checkpoint_interval=300)
+    every = Simulation(cfg, run_dir=tmp_path / "probe", progress=False).model.breakage_every
+    warnings.simplefilter("ignore")
+    ref = CountFragments(every)
+    Simulation(cfg, run_dir=tmp_path / "ref", progress=False, operations=[ref]).run()
+    first = CountFragments(every)
+    with pytest.raises(RunInterrupted, match="signal 15 at step 2100"):
+        Simulation(cfg, run_dir=tmp_path / "cut", progress=False, operations=[first, Stopper(2100)]).run()
+    saved = ckpt.load(ckpt.find(partial_dir(tmp_path / "cut")))
+    assert saved["operations"]["fragments"]["counts"] == [list(c) for c in first.counts]
+    assert saved["step"] == 2100 and saved["operations"]["breakage"]["n_breaks"] > 0
+    again = CountFragments(every)
+    Simulation(cfg, run_dir=tmp_path / "cut", progress=False, operations=[again, Stopper(2100)],
+               resume=True).run()
+    assert again.counts == ref.counts and ref.counts[-1][1] > ref.counts[0][1]  # fibres broke
+    assert again.properties_ok and ref.properties_ok  # the restart kept i_seg, d_rotc, i_frag
+    _same_outputs(tmp_path / "ref", tmp_path / "cut")
+
+
+# ----------------------------------------------------------- checkpoint files
+def test_checkpoint_swap_falls_back_to_the_previous_complete_one(tmp_path):
+    for name, step in ((ckpt.OLD, 300), (ckpt.NEW, 600)):
+        d = tmp_path / name
+        d.mkdir()
+        (d / ckpt.RESTART).write_bytes(b"x")
+        (d / "COMPLETE").write_text(json.dumps({"step": step}))
+    assert ckpt.find(tmp_path).name == ckpt.NEW  # complete new, renamed halfway
+    (tmp_path / ckpt.NEW / "COMPLETE").unlink()  # a new one cut off while being written
+    assert ckpt.find(tmp_path).name == ckpt.OLD
+    (tmp_path / ckpt.OLD / "COMPLETE").unlink()
+    assert ckpt.find(tmp_path) is None
+
+
+def test_a_run_with_other_settings_is_not_continued(tmp_path):
+    out = tmp_path / "run"
+    p = subprocess.Popen(_cli(out, *SHEAR), cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=ENV)
+    assert p.stdout.readline().startswith("scene shear-cell")
+    time.sleep(0.5)
+    p.send_signal(signal.SIGTERM)
+    p.communicate(timeout=120)
+    assert p.returncode == 143
+    r = subprocess.run(_cli(out, *SHEAR, "--set", "run.output_interval=0.1 s"), cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300, env=ENV)
+    assert r.returncode == 2 and "run.output_interval" in r.stderr and "fibrelammps resume" in r.stderr
+    assert ckpt.find(partial_dir(out)) is not None  # left as it was
