@@ -27,11 +27,15 @@ def timestep_cause(model) -> str | None:
 
 
 def contact_cause(model, contact_dt_limit: float | None) -> str | None:
-    """The advice when the contact forces measured at the last output limit the step below dt."""
-    if contact_dt_limit is None or not model.dt > contact_dt_limit:
+    """The advice when the contact forces measured at the last output limit the step below dt.
+
+    The measured limit is a Gershgorin bound (exact for an isolated pair), and runs are stable
+    somewhat above it: as the run's warning, this counts from twice it on.
+    """
+    if contact_dt_limit is None or not model.dt > 2.0 * contact_dt_limit:
         return None
     return (f"the contact forces carried at the last output set a step limit of {contact_dt_limit:.3g} s, below "
-            f"the step {model.dt:.3g} s: lower numerics.safety (now {model.timestep.safety:g}) or contact.A")
+            f"half the step {model.dt:.3g} s: lower numerics.safety (now {model.timestep.safety:g}) or contact.A")
 
 
 def diagnose(symptom: str, step: int, model, cfg, contact_dt_limit: float | None = None) -> SimulationUnstable:
