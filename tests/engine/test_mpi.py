@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from fibrelammps.analysis.dump import read_dump
@@ -58,9 +59,10 @@ def test_couette_with_breakage_breaks_the_same_joints_on_two_ranks(tmp_path):
         r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600,
                            env={**os.environ, "OMP_NUM_THREADS": "1"})
         assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-        return (tmp_path / name / "breaks.csv").read_text().splitlines()
+        return tmp_path / name
 
-    serial, mpi = run("s", 1), run("m", 2)
+    s_dir, m_dir = run("s", 1), run("m", 2)
+    serial, mpi = ((d / "breaks.csv").read_text().splitlines() for d in (s_dir, m_dir))
     assert len(serial) > 2  # the packed cell has joints past 300 um at once
     # the same joints break; round-off differs between the rank layouts and the packed, stiff
     # contact network amplifies it, so a joint near its threshold may go a check or two apart
@@ -70,3 +72,7 @@ def test_couette_with_breakage_breaks_the_same_joints_on_two_ranks(tmp_path):
     dt_check = min(t for t in a.values())  # the first check
     assert max(abs(a[k] - b[k]) for k in a) <= 3 * dt_check + 1e-9
     assert sum(a[k] == b[k] for k in a) >= 0.9 * len(a)
+    # and so the length statistics: the final fragment count and averages agree
+    ls, lm = (pd.read_csv(d / "lengths.csv") for d in (s_dir, m_dir))
+    assert len(ls) == len(lm) and ls.n_fibres.iloc[-1] == lm.n_fibres.iloc[-1]
+    assert np.allclose(ls[["Ln_mm", "Lw_mm"]].iloc[-1], lm[["Ln_mm", "Lw_mm"]].iloc[-1], rtol=1e-9)
