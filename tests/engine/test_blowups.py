@@ -9,7 +9,7 @@ import pytest
 
 from conftest import make_cfg
 from fibrelammps.diagnosis import SimulationUnstable
-from fibrelammps.engine import Simulation
+from fibrelammps.engine import Simulation, scene_model
 from fibrelammps.operations import Operation
 
 SINGLE = dict(fibres__length="1 mm", run__duration="0.2 s", run__output_interval="0.01 s")
@@ -95,7 +95,7 @@ def _lose(lmp):
                                             (_lose, "1 atoms were lost")])
 def test_broken_states_are_named_with_the_step(tmp_path, action, symptom):
     cfg = make_cfg("single-fibre", **SINGLE)
-    every = Simulation(cfg, run_dir=tmp_path / "probe", progress=False).model.output_every
+    every = scene_model(cfg).output_every
     _, msg = _stop(tmp_path, cfg, operations=[Sabotage(2 * every, action)])
     assert symptom in msg and f"at step {2 * every} " in msg
     assert "numerics.safety" in msg  # the derived step: advice on its margin
@@ -103,7 +103,6 @@ def test_broken_states_are_named_with_the_step(tmp_path, action, symptom):
 
 def test_contact_forces_above_the_step_are_named_when_the_step_is_the_users_choice_or_derived():
     from fibrelammps.diagnosis import diagnose
-    from fibrelammps.engine import scene_model
 
     cfg = make_cfg("couette", **CELL)
     model = scene_model(cfg)

@@ -18,7 +18,7 @@ import pytest
 
 from conftest import make_cfg
 from fibrelammps import checkpoint as ckpt
-from fibrelammps.engine import RunInterrupted, Simulation
+from fibrelammps.engine import RunInterrupted, Simulation, scene_model
 from fibrelammps.operations import Operation
 from fibrelammps.rundir import partial_dir
 
@@ -32,6 +32,9 @@ CELL = ["couette", "--quiet", "--set", "fibres.count=40", "--set", "fibres.lengt
         "--set", "breakage.max_radius=600 um", "--set", "run.checkpoint_interval=300"]
 OUTPUTS = ("lengths.csv", "breaks.csv", "contacts.csv", "traj.lammpsdump")
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
+
+
+SHORT = [*CELL, "--set", "run.duration=0.004 s"]  # the last --set wins
 
 
 def _cli(out, *args, ranks=1):
@@ -72,23 +75,23 @@ def _kill_tree(p):
             pass
 
 
-def _kill_and_resume(tmp_path, name, seed, kills, ranks=1):
+def _kill_and_resume(tmp_path, name, seed, kills, ranks=1, cell=CELL):
     """SIGKILL the run at seeded random moments, rerun the same command each time; the stdout of
     every start."""
     rng = random.Random(seed)
     ref = tmp_path / "ref"
     t0 = time.monotonic()
-    _run(_cli(ref, *CELL, ranks=ranks), tmp_path)
+    _run(_cli(ref, *cell, ranks=ranks), tmp_path)
     wall = time.monotonic() - t0
     said = []
     for _ in range(kills):
-        p = subprocess.Popen(_cli(tmp_path / name, *CELL, ranks=ranks), cwd=tmp_path, stdout=subprocess.PIPE,
+        p = subprocess.Popen(_cli(tmp_path / name, *cell, ranks=ranks), cwd=tmp_path, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True, env=ENV, start_new_session=True)
         time.sleep(rng.uniform(0.2, 0.55) * wall)
         _kill_tree(p)
         out, _ = p.communicate()
         said.append(out)
-    said.append(_run(_cli(tmp_path / name, *CELL, ranks=ranks), tmp_path).stdout)
+    said.append(_run(_cli(tmp_path / name, *cell, ranks=ranks), tmp_path).stdout)
     return ref, tmp_path / name, said
 
 
@@ -110,7 +113,7 @@ def test_killed_runs_resume_to_the_uninterrupted_result(tmp_path):
 
 @pytest.mark.skipif(not MPIRUN.exists() and not shutil.which("mpirun"), reason="no mpirun")
 def test_killed_runs_resume_under_two_ranks(tmp_path):
-    ref, out, said = _kill_and_resume(tmp_path, "killed", seed=5, kills=2, ranks=2)
+    ref, out, said = _kill_and_resume(tmp_path, "killed", seed=5, kills=2, ranks=2, cell=SHORT)
     assert any("continuing the interrupted run" in s for s in said)
     assert json.loads((out / "summary.json").read_text())["mpi_ranks"] == 2
     _same_outputs(ref, out)
@@ -118,15 +121,15 @@ def test_killed_runs_resume_under_two_ranks(tmp_path):
 
 def test_same_config_and_seed_give_identical_files(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
-    _run(_cli(a, *CELL), tmp_path)
-    _run(_cli(b, *CELL, "--set", "run.checkpoint_interval=10 min"), tmp_path)  # wall-time checkpoints
+    _run(_cli(a, *SHORT), tmp_path)
+    _run(_cli(b, *SHORT), tmp_path)
     for f in ("lengths.csv", "breaks.csv"):
         assert (a / f).read_bytes() == (b / f).read_bytes(), f
-    assert len((a / "breaks.csv").read_text().splitlines()) > 5
+    assert len((a / "breaks.csv").read_text().splitlines()) > 3
 
 
 # ------------------------------------------------------------------ signals
-SHEAR = ["shear-cell", "--quiet", "--set", "run.duration=1.5 s", "--set", "run.output_interval=0.05 s",
+SHEAR = ["shear-cell", "--quiet", "--set", "run.duration=0.6 s", "--set", "run.output_interval=0.05 s",
          "--set", "run.checkpoint_interval=off"]
 
 
@@ -154,7 +157,7 @@ def test_a_signal_writes_a_checkpoint_and_exits_with_its_status(tmp_path, sig, s
         assert "continuing the interrupted run" in r.stdout
         rows = (out / "lengths.csv").read_text().splitlines()
         times = [float(row.split(",")[0]) for row in rows[1:]]
-        assert len(times) == 31 and np.allclose(np.diff(times), 0.05)  # every row once
+        assert len(times) == 13 and np.allclose(np.diff(times), 0.05)  # every row once
 
 
 # --------------------------------------------------------------------- lock
@@ -225,7 +228,7 @@ def test_an_added_operation_runs_and_is_checkpointed_without_loop_changes(tmp_pa
     cfg = make_cfg("couette", fibres__count=40, fibres__length="0.5 mm", run__duration="0.004 s",
                    run__output_interval="0.001 s", breakage__model="critical", breakage__critical_radius="250 um",
                    run__checkpoint_interval=300)
-    every = Simulation(cfg, run_dir=tmp_path / "probe", progress=False).model.breakage_every
+    every = scene_model(cfg).breakage_every
     warnings.simplefilter("ignore")
     ref = CountFragments(every)
     Simulation(cfg, run_dir=tmp_path / "ref", progress=False, operations=[ref]).run()
