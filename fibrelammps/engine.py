@@ -25,7 +25,7 @@ from .diagnosis import SimulationUnstable, diagnose
 from .lock import RunLock
 from .model import Model, build_model
 from .operations import (BREAK_COLUMNS, CONTACT_COLUMNS, LENGTH_COLUMNS, BreakageCheck, BreaksWriter,
-                         CheckpointWriter, ContactCensus, DumpFile, LengthsWriter, Operation, ProgressBar,
+                         CheckpointWriter, ContactCensus, Context, DumpFile, LengthsWriter, Operation, ProgressBar,
                          PythonRotationalFriction, RunInterrupted, StabilityCheck, length_averages)
 from .plugins import load_commands
 from .resources import check_resources
@@ -116,7 +116,7 @@ class Simulation:
                     BreaksWriter()]
         contact = self.scene.contact_parameters(self.cfg, m)
         if contact is not None:
-            ops.append(ContactCensus(m.output_every, contact))
+            ops.append(ContactCensus(m.output_every, contact, m.dt))
         ops += [ProgressBar(progress), CheckpointWriter(self.cfg.values["run.checkpoint_interval"], m.output_every,
                                                         self.signals)]
         return ops
@@ -309,8 +309,6 @@ class Simulation:
 
     def _loop(self) -> None:
         """Run chunk by chunk; a chunk ends where an operation or the phase schedule asks."""
-        from .operations import Context
-
         phases = self.model.phases()
         total = self.model.n_steps
         while self.step < total:

@@ -71,11 +71,12 @@ class FibreSystem:
             return np.zeros(0)
         return np.linalg.norm(minimum_image(x[b[:, 1]] - x[b[:, 0]], self.box()), axis=1)
 
-    def delete_bonds(self, pairs: np.ndarray) -> None:
-        """Delete bonds (0-based bead pairs) and the angles across them, in LAMMPS and here."""
+    def delete_bonds(self, rows: np.ndarray) -> None:
+        """Delete the bonds at ``rows`` of :attr:`bonds` and the angles across them, in LAMMPS and here."""
+        pairs = self.bonds[rows]
+        keep = np.ones(len(self.bonds), bool)
+        keep[rows] = False
         cmds = []
-        cut = {(int(a), int(b)) for a, b in pairs}
-        keep = np.array([(int(a), int(b)) not in cut for a, b in self.bonds], bool)
         drop = np.zeros(len(self.angles), bool)
         for a, b in pairs:
             cmds += [f"group fl_brk id {a + 1} {b + 1}", "delete_bonds fl_brk bond 1 remove", "group fl_brk delete"]

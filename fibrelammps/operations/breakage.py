@@ -65,7 +65,7 @@ class BreakageCheck(Operation):
                          "atom_b": b + 1, "joint_atom": int(j) + 1, "radius_um": 1e3 * l / alpha[j]})
         self.n_breaks += len(rows)
         ctx.events["breaks"] = rows
-        system.delete_bonds(system.bonds[cut])
+        system.delete_bonds(cut)
         # the beads of a cut bond lose their angle, so their angle changes by definition: measure
         # the next change from the angles of the new bond set
         self.last_alpha = bead_angles(x, system.bonds, box)

@@ -83,14 +83,14 @@ class ContactCensus(_FileOperation):
     name = "contacts"
     order = 45
 
-    def __init__(self, every: int, params: dict):
+    def __init__(self, every: int, params: dict, dt: float):
         self.every = every
         self.params = params
+        self._dt = dt  # the run's step, s
         self.file = CsvFile("contacts.csv", CONTACT_COLUMNS)
         self.rows: list[dict] = []
 
     def start(self, sim, resumed: bool) -> None:
-        self._dt = sim.model.dt
         if not resumed:
             self(Context(sim, 0))
 
