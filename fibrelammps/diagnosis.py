@@ -32,6 +32,8 @@ def contact_cause(model, contact_dt_limit: float | None) -> str | None:
     The measured limit is a Gershgorin bound (exact for an isolated pair), and runs are stable
     somewhat above it: as the run's warning, this counts from twice it on.
     """
+    if model.extras.get("integrator") == "implicit":
+        return None  # the implicit step is stable beyond the explicit bound
     if contact_dt_limit is None or not model.dt > 2.0 * contact_dt_limit:
         return None
     return (f"the contact forces carried at the last output set a step limit of {contact_dt_limit:.3g} s, below "
@@ -69,6 +71,9 @@ def _symptom_advice(symptom: str, model, cfg) -> str:
     if "comm" in symptom or "missing" in symptom or "partner" in symptom:
         return ("a bond grew longer than the ghost-atom cutoff (1.5 segment lengths + skin), so the run was already "
                 f"unstable: lower numerics.safety (now {model.timestep.safety:g}) or numerics.max_bond_strain")
+    if model.extras.get("integrator") == "implicit":
+        return (f"the implicit step went unstable at {model.dt:.3g} s (its linearisation failed over one step): "
+                f"lower run.timestep or numerics.max_strain_per_step (now {cfg.values['numerics.max_strain_per_step']:g})")
     return (f"the explicit update went unstable at the derived step {model.dt:.3g} s (smallest stability limit "
             f"{model.timestep.stability_limit:.3g} s, '{model.timestep.limiting}'): lower numerics.safety "
             f"(now {model.timestep.safety:g}) or numerics.max_bond_strain")

@@ -113,7 +113,8 @@ class ContactCensus(_FileOperation):
                           f"contact.A (now {sim.cfg.raw['contact.A']})")
         # the measured limit is a Gershgorin bound (exact for an isolated pair): runs are stable
         # somewhat above it, so warn from twice it on
-        if sim.model.dt > 2.0 * cen.contact_dt_limit_s:
+        # (the explicit update's bound: the implicit step is stable beyond it)
+        if sim.model.extras.get("integrator") != "implicit" and sim.model.dt > 2.0 * cen.contact_dt_limit_s:
             sim.warn_once("step", f"the contact forces carried at t = {ctx.t:.4g} s (largest pair "
                           f"{cen.max_pair_force_uN:.4g} uN) set a step limit of {cen.contact_dt_limit_s:.3g} s, "
                           f"below half the step {sim.model.dt:.3g} s: the run may go unstable; lower "

@@ -133,3 +133,5 @@ def test_dense_cell_holds_its_contacts_and_breaks(tmp_path, dt, strain):
     assert (c.min_between_D >= 0.8).all() and (c.min_image_D >= 0.8).all()
     assert summary["max_bond_strain"] < strain
     assert summary["status"] == "complete" and summary["n_breaks"] > 0
+    # the explicit update's contact bound is no warning here (the step is stable beyond it)
+    assert not any("step limit" in m for m in summary["messages"])
