@@ -39,6 +39,7 @@ from fibrelammps.analysis.dump import read_dump  # noqa: E402
 from fibrelammps.config import resolve  # noqa: E402
 from fibrelammps.engine import Simulation  # noqa: E402
 from fibrelammps.physics.bending import Bending  # noqa: E402
+from fibrelammps.physics.bonds import peak_tension  # noqa: E402
 from fibrelammps.physics.hydro import jeffery_period  # noqa: E402
 from fibrelammps.physics.reference import lowest_bending_mode  # noqa: E402
 from fibrelammps.scenes.base import Topology  # noqa: E402
@@ -47,6 +48,12 @@ L_SEG, D, G = 0.1, 0.019, 16.65
 ZETA = 3 * math.pi * 200.0 * L_SEG
 K = Bending(7.3e10, D, L_SEG).K
 WORK = Path(tempfile.mkdtemp(prefix="fl-se-"))
+
+
+def resolve_model(scene: str, **over):
+    from fibrelammps.engine import scene_model
+
+    return scene_model(resolve(scene=scene, overrides={"scene": scene, **{k.replace("__", "."): v for k, v in over.items()}}))
 
 
 def run(scene: str, name: str, topology=None, **over):
@@ -129,18 +136,27 @@ def case_buckling(dts, seed=4):
     x0 = box / 2 + s[:, None] * t_hat + bend[:, None] * n_hat
     topo = Topology.from_chains([x0], box, 1e-7)
     duration = 10.0 / G
+    # the implicit model's bond springs are stiffer (at least 100 K/l^2); the reference is the
+    # explicit scheme with those springs (max_bond_strain chosen to give them), the explicit
+    # default springs are shown too
+    k_implicit = resolve_model(scene="single-fibre", fibres__length="2.5 mm", flow__shear_rate=f"{G} 1/s",
+                               numerics__integrator="implicit").bonds.k
+    matched = peak_tension(ZETA, G, L_SEG, n) / (k_implicit * L_SEG)
     rows = []
-    for integ, dt in [("explicit", "auto")] + [("implicit", d) for d in dts]:
-        sim, out, wall = run("single-fibre", f"buck-{integ}-{dt}", topology=topo, fibres__length="2.5 mm",
+    cases = [("explicit, implicit's springs", "auto", dict(numerics__max_bond_strain=matched)),
+             ("explicit, own springs", "auto", {})] + [("implicit", d, {}) for d in dts]
+    for label, dt, extra in cases:
+        integ = label.split(",")[0]
+        sim, out, wall = run("single-fibre", f"buck-{label}-{dt}", topology=topo, fibres__length="2.5 mm",
                              flow__shear_rate=f"{G} 1/s", hydro__rotational_friction_fix="plugin",
                              numerics__integrator=integ, run__timestep=dt, run__duration=f"{duration} s",
-                             run__output_interval=f"{duration / 600} s")
+                             run__output_interval=f"{duration / 600} s", **extra)
         d = read_dump(out / "traj.lammpsdump")
         t = d.steps * sim.model.dt
         a = joint_angles(d.positions()).max(axis=1)
         k = int(np.argmax(a))
-        rows.append(dict(integrator=integ, dt=sim.model.dt, peak_joint_angle=a[k], peak_time=t[k],
-                         wall_per_s=wall / duration))
+        rows.append(dict(integrator=label, dt=sim.model.dt, bond_k=sim.model.bonds.k, peak_joint_angle=a[k],
+                         peak_time=t[k], wall_per_s=wall / duration))
     ref = rows[0]
     for r in rows:
         r["angle_err"] = r["peak_joint_angle"] / ref["peak_joint_angle"] - 1
@@ -196,7 +212,7 @@ def main(argv=None):
     if "c" in args.cases:
         df = case_buckling(args.dts)
         print("## (c) Buckling in the compressional quadrant, 2.5 mm fibre from 170 deg\n")
-        print(fmt(df, ["integrator", "dt", "peak_joint_angle", "peak_time", "angle_err", "time_err", "wall_per_s"]))
+        print(fmt(df, ["integrator", "dt", "bond_k", "peak_joint_angle", "peak_time", "angle_err", "time_err", "wall_per_s"]))
     if "d" in args.cases:
         df = case_cell(args.dts[:4], list(range(1, args.seeds + 1)), args.cell_duration)
         print(f"## (d) Dense cell, {args.cell_duration:g} s, critical breakage at 200 um, A = 250 mN, "

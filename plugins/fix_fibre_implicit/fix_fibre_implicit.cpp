@@ -36,7 +36,9 @@
 // scheme, x_n + delta + dt u(x_n). (Moving in initial_integrate, as fix brownian does, would
 // leave outputs one affine step ahead of the correction that balances it: a bond stretched by
 // dt du, which at large steps is larger than its tension's stretch.) Velocities are set to
-// delta/dt (what the contact friction reads).
+// delta/dt (what the contact friction reads). At the end of the step (after fix deform, which
+// must be defined before this fix) the ghost positions are brought up to date, so that
+// end-of-step computes (bond lengths across boundaries) see the same state.
 //
 // Re-neighbouring (reneighbor shear). Under fix deform, LAMMPS' own check rebuilds the lists
 // when the box corners have moved by about half the skin, i.e. every few steps of a large
@@ -154,8 +156,8 @@ class FixFibreImplicit : public Fix {
 
   int setmask() override
   {
-    int mask = FixConst::FINAL_INTEGRATE;
-    if (shear_check) mask |= FixConst::END_OF_STEP | FixConst::POST_NEIGHBOR;
+    int mask = FixConst::FINAL_INTEGRATE | FixConst::END_OF_STEP;
+    if (shear_check) mask |= FixConst::POST_NEIGHBOR;
     return mask;
   }
 
@@ -217,6 +219,10 @@ class FixFibreImplicit : public Fix {
 
   void end_of_step() override
   {
+    // ghosts to the positions of this step's end (the move above and fix deform's remap,
+    // defined before this fix, moved the owned atoms only): what end-of-step computes read,
+    // e.g. bond lengths across rank or periodic boundaries, is then a state of the scheme
+    comm->forward_comm();
     if (!shear_check) return;
     const int nlocal = atom->nlocal;
     double **x = atom->x;
