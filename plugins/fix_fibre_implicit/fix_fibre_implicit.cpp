@@ -28,7 +28,8 @@
 // chain; a chain is cut where a bond crosses to a ghost, which leaves block Jacobi there);
 // J p is applied interaction by interaction on owned and ghost atoms, with a forward
 // communication of p and a reverse one of J p per iteration (so MPI runs are the same code).
-// The solve starts from the last step's displacement (matched by atom ID). Convergence:
+// The solve starts from the last step's displacement (matched by atom ID; cold at the first
+// step of every run, so that runs continued from checkpoints are exact). Convergence:
 // |r| <= tol |b| (default 1e-6), at most maxiter iterations (default 500; not
 // converging there is an error, which names the cause). The solve and the move run in
 // final_integrate (forces complete, ghost positions consistent with them), just before fix
@@ -190,19 +191,18 @@ class FixFibreImplicit : public Fix {
     for (int i = 0; i < modify->nfix; i++)
       if (modify->fix[i]->time_integrate) count++;
     if (count > 1) error->all(FLERR, "fix fibre/implicit: another fix also moves the atoms");
-    if (shear_check) {
-      if (neighbor->dist_check || neighbor->every < 1000)
-        error->all(FLERR, "fix fibre/implicit reneighbor shear decides the rebuilds: use neigh_modify "
-                          "delay 0 every 1000000000 check no");
-      reach = neighbor->cutneighmax;
-      Pair *p = force->pair ? force->pair_match("fibre/contact", 1, 0) : nullptr;
-      if (p) {
-        int dim = 0;
-        const double *cb = (const double *) p->extract("cut_bead", dim);
-        const double *dc = (const double *) p->extract("d_cut", dim);
-        if (cb && dc) reach += *cb - *dc;    // 2 l_max
-      }
-    }
+    if (shear_check && (neighbor->dist_check || neighbor->every < 1000))
+      error->all(FLERR, "fix fibre/implicit reneighbor shear decides the rebuilds: use neigh_modify "
+                        "delay 0 every 1000000000 check no");
+  }
+
+  // a run's set-up rebuilt the lists: the reference moves here, and a rebuild asked for before
+  // it is moot (so that a run continued from a checkpoint re-neighbours when the uninterrupted
+  // one does)
+  void setup_post_neighbor() override
+  {
+    post_neighbor();
+    next_reneighbor = -1;
   }
 
   void post_neighbor() override
@@ -245,6 +245,24 @@ class FixFibreImplicit : public Fix {
     if (2.0 * all + eps * reach >= neighbor->skin) {
       next_reneighbor = update->ntimestep + 1;
       n_asked++;
+    }
+  }
+
+  // Each run starts its solves cold: a run continued from a checkpoint (which cannot hold the
+  // warm start) then follows the uninterrupted one bit for bit, as both start a run there.
+  void setup(int) override
+  {
+    prev_tag.clear();
+    prev_sol.clear();
+    // the reach of the rebuild check; here, not in init(): LAMMPS initialises the neighbour
+    // settings (cutneighmax) after the fixes
+    reach = neighbor->cutneighmax;
+    Pair *p = force->pair ? force->pair_match("fibre/contact", 1, 0) : nullptr;
+    if (p) {
+      int dim = 0;
+      const double *cb = (const double *) p->extract("cut_bead", dim);
+      const double *dc = (const double *) p->extract("d_cut", dim);
+      if (cb && dc) reach += *cb - *dc;    // 2 l_max
     }
   }
 
@@ -716,13 +734,17 @@ class FixFibreImplicit : public Fix {
         for (int i = 0; i < 3 * nlocal; i++) r[i] -= q[i];
         for (int i = nlocal; i < nall; i++) sol[3 * i] = sol[3 * i + 1] = sol[3 * i + 2] = 0.0;
       }
+      res = sqrt(dot_local(r.data(), r.data())) / bnorm;
       precondition(r.data(), z.data());
       std::copy(z.begin(), z.begin() + 3 * nlocal, p.begin());
       double rz = dot_local(r.data(), z.data());
-      for (it = 1; it <= maxiter; it++) {
+      // (the warm start may already solve it: at rest, or when nothing changed)
+      for (it = res <= tol ? 0 : 1; it >= 1 && it <= maxiter; it++) {
         forward(p.data());
         apply_A(p.data(), q.data());
-        const double alpha = rz / dot_local(p.data(), q.data());
+        const double pq = dot_local(p.data(), q.data());
+        if (!(pq > 0.0)) break;    // exhausted (A is positive definite on the group)
+        const double alpha = rz / pq;
         for (int i = 0; i < 3 * nlocal; i++) {
           sol[i] += alpha * p[i];
           r[i] -= alpha * q[i];

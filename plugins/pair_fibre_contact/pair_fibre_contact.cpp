@@ -333,6 +333,9 @@ class PairFibreContact : public Pair {
   // domain->deform_vremap is set in Domain::init(), after the pair style's init
   void setup() override
   {
+    // a run's set-up may re-sort the atoms without a count that tells (LAMMPS resets
+    // neighbor->ncalls to 0 there): the pair list is rebuilt at the next force call
+    inner_valid = false;
     if (mu_f > 0.0 && domain->deform_vremap)
       error->all(FLERR, "pair fibre/contact adds the affine flow itself: use fix deform "
                         "remap x (not remap v)");
