@@ -68,11 +68,26 @@ def _descendants(pid):
 
 
 def _kill_tree(p):
-    for pid in _descendants(p.pid):
+    pids = _descendants(p.pid)
+    for pid in pids:
         try:
             os.kill(pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
+    # wait until the killed processes are gone (or zombies): a rank still dying holds the lock
+    deadline = time.monotonic() + 20.0
+    while time.monotonic() < deadline:
+        live = []
+        for pid in pids:
+            try:
+                state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            except (OSError, IndexError):
+                continue
+            if state not in ("Z", "X"):
+                live.append(pid)
+        if not live:
+            return
+        time.sleep(0.05)
 
 
 def _kill_and_resume(tmp_path, name, seed, kills, ranks=1, cell=CELL):
