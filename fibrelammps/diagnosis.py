@@ -64,11 +64,20 @@ def diagnose(symptom: str, step: int, model, cfg, contact_dt_limit: float | None
 
 
 def _symptom_advice(symptom: str, model, cfg) -> str:
+    if model.extras.get("integrator") == "implicit":
+        # a bond past its bound or a ghost's partner lost: the step moved the beads farther
+        # than its linearisation of the contact forces holds (e.g. a large contact.A)
+        return (f"the implicit step at {model.dt:.3g} s moved beads farther than its linearisation of the "
+                f"forces holds (contact.A = {cfg.values['contact.A']}): lower run.timestep, e.g. to "
+                f"{0.2 * model.dt:.3g} s")
+    if "partner" in symptom:  # (its message names l_max too)
+        return ("a bond grew longer than the ghost-atom cutoff (1.5 segment lengths + skin), so the run was already "
+                f"unstable: lower numerics.safety (now {model.timestep.safety:g}) or numerics.max_bond_strain")
     if "l_max" in symptom:
         return ("contacts stretched a bond past the contact style's bound (1.1 segment lengths) at a stable step: "
                 f"stiffen the bonds with a lower numerics.max_bond_strain (now {cfg.values['numerics.max_bond_strain']:g}) "
                 "or lower contact.A")
-    if "comm" in symptom or "missing" in symptom or "partner" in symptom:
+    if "comm" in symptom or "missing" in symptom:
         return ("a bond grew longer than the ghost-atom cutoff (1.5 segment lengths + skin), so the run was already "
                 f"unstable: lower numerics.safety (now {model.timestep.safety:g}) or numerics.max_bond_strain")
     if model.extras.get("integrator") == "implicit":

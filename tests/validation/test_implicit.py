@@ -135,3 +135,20 @@ def test_dense_cell_holds_its_contacts_and_breaks(tmp_path, dt, strain):
     assert summary["status"] == "complete" and summary["n_breaks"] > 0
     # the explicit update's contact bound is no warning here (the step is stable beyond it)
     assert not any("step limit" in m for m in summary["messages"])
+
+
+def test_ten_times_the_default_A_runs_at_a_shorter_step_or_says_to_take_one(tmp_path):
+    """A hard case of issue 9: A at 10x the default (5000 mN). At 1e-4 s the linearised step
+    cannot hold the start's contact loads: the run stops and names run.timestep; at 2e-5 s (still
+    110x the explicit contact limit) it runs, its contacts hold, and joints break."""
+    from fibrelammps.diagnosis import SimulationUnstable
+
+    base = dict(contact__A="5000 mN", run__duration="0.03 s", breakage__model="critical",
+                breakage__critical_radius="200 um", **CELL, **IMPLICIT)
+    with pytest.raises(SimulationUnstable, match=r"lower run\.timestep"):
+        run_sim(make_cfg("couette", run__timestep="1e-4 s", **base), tmp_path / "big")
+    sim, out, summary = run_sim(make_cfg("couette", run__timestep="2e-5 s", **base), tmp_path / "small")
+    assert sim.model.dt > 100 * sim.model.timestep.explicit_limits["contacts"]
+    c = pd.read_csv(out / "contacts.csv")
+    assert (c.min_between_D >= 0.8).all() and (c.min_image_D >= 0.8).all()
+    assert summary["status"] == "complete" and summary["n_breaks"] > 0
