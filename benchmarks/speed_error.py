@@ -36,6 +36,7 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 
 from fibrelammps.analysis.dump import read_dump  # noqa: E402
+from fibrelammps.analysis.rotation import angle_in_shear_plane, tumbling_period  # noqa: E402
 from fibrelammps.config import resolve  # noqa: E402
 from fibrelammps.engine import Simulation  # noqa: E402
 from fibrelammps.physics.bending import Bending  # noqa: E402
@@ -67,11 +68,6 @@ def run(scene: str, name: str, topology=None, **over):
     return sim, out, wall
 
 
-def angle_xy(pos):
-    e = pos[:, -1, :] - pos[:, 0, :]
-    return np.unwrap(np.arctan2(e[:, 1], e[:, 0]))
-
-
 def joint_angles(pos):
     b = np.diff(pos, axis=1)
     b /= np.linalg.norm(b, axis=2, keepdims=True)
@@ -89,11 +85,9 @@ def case_jeffery(dts):
                              run__output_interval=f"{T / 400} s")
         d = read_dump(out / "traj.lammpsdump")
         t = d.steps * sim.model.dt
-        ang = angle_xy(d.positions())
-        target = ang[0] - math.pi
-        k = int(np.nonzero(ang <= target)[0][0])
-        t_half = t[k - 1] + (target - ang[k - 1]) * (t[k] - t[k - 1]) / (ang[k] - ang[k - 1])
-        rows.append(dict(integrator=integ, dt=sim.model.dt, period=2 * t_half, wall_per_s=wall / (0.56 * T)))
+        ang = angle_in_shear_plane(d.positions())
+        period = tumbling_period(t, ang)
+        rows.append(dict(integrator=integ, dt=sim.model.dt, period=period, wall_per_s=wall / (0.56 * T)))
     ref = rows[0]["period"]
     for r in rows:
         r["err_vs_ref"] = r["period"] / ref - 1

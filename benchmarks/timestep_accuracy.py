@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from fibrelammps.analysis.dump import read_dump
+from fibrelammps.analysis.rotation import angle_in_shear_plane, tumbling_period
 from fibrelammps.config import resolve
 from fibrelammps.engine import Simulation
 from fibrelammps.physics.hydro import jeffery_period
@@ -33,9 +34,7 @@ def _run(overrides, folder):
     out = sim.run()
     wall = time.perf_counter() - t0
     d = read_dump(out / "traj.lammpsdump")
-    pos = d.positions()
-    e = pos[:, -1] - pos[:, 0]
-    ang = np.unwrap(np.arctan2(e[:, 1], e[:, 0]))
+    ang = angle_in_shear_plane(d.positions())
     return sim, d.steps * sim.model.dt, ang, wall
 
 
@@ -54,10 +53,8 @@ def jeffery(tmp, n=7, G=16.65, safety=0.5, fix="python"):
     sim, t, ang, wall = _run({"fibres.length": f"{0.1 * n:.1f} mm", "numerics.safety": safety,
                               "hydro.rotational_friction_fix": fix, "run.duration": f"{0.56 * T} s",
                               "run.output_interval": f"{T / 1000} s"}, tmp / f"j-{n}-{safety}-{fix}")
-    target = ang[0] - math.pi
-    k = int(np.nonzero(ang <= target)[0][0])
-    t_half = t[k - 1] + (target - ang[k - 1]) * (t[k] - t[k - 1]) / (ang[k] - ang[k - 1])
-    return sim, wall, abs(2 * t_half / T - 1)
+    period = tumbling_period(t, ang)
+    return sim, wall, abs(period / T - 1)
 
 
 def main(argv=None):

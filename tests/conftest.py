@@ -34,7 +34,4 @@ def run_sim(cfg, path, **kwargs):
     return sim, out, json.loads((out / "summary.json").read_text())
 
 
-def fibre_angle_xy(pos):
-    """Angle (rad, unwrapped over frames) of the end-to-end vector in the x-y plane."""
-    e = pos[:, -1, :] - pos[:, 0, :]
-    return np.unwrap(np.arctan2(e[:, 1], e[:, 0]))
+from fibrelammps.analysis.rotation import angle_in_shear_plane as fibre_angle_xy  # noqa: E402,F401

@@ -2,9 +2,11 @@
 
 from .curvature import JointCurvature
 from .dump import Dump, read_dump
+from .rotation import angle_in_shear_plane, tumbling_period
 from .universe import FibreOrientation, open_run
 
-__all__ = ["Dump", "FibreOrientation", "JointCurvature", "open_run", "read_dump", "read_lengths"]
+__all__ = ["Dump", "FibreOrientation", "JointCurvature", "angle_in_shear_plane", "open_run", "read_dump", "read_lengths",
+           "tumbling_period"]
 
 
 def read_lengths(path):

@@ -8,6 +8,7 @@ import pytest
 
 from conftest import fibre_angle_xy, make_cfg, run_sim
 from fibrelammps.analysis.dump import read_dump
+from fibrelammps.analysis.rotation import tumbling_period
 from fibrelammps.physics.hydro import jeffery_period
 from fibrelammps.scenes.base import Topology
 
@@ -65,12 +66,10 @@ def test_jeffery_period_with_rotational_friction(tmp_path, n_seg, G, fix):
     d = read_dump(out / "traj.lammpsdump")
     t = d.steps * sim.model.dt
     ang = fibre_angle_xy(d.positions())
-    target = ang[0] - math.pi  # half a period later the rod points the same way again
-    k = int(np.nonzero(ang <= target)[0][0])
-    t_half = t[k - 1] + (target - ang[k - 1]) * (t[k] - t[k - 1]) / (ang[k] - ang[k - 1])
-    assert 2 * t_half == pytest.approx(T, rel=0.03)
+    period = tumbling_period(t, ang)
+    assert period == pytest.approx(T, rel=0.03)
     # and it is not the lambda = 1 material line, which never comes back
-    assert ang[-1] < target
+    assert ang[-1] < ang[0] - math.pi
 
 
 def test_fibre_straddling_the_y_boundary_moves_like_one_in_the_middle(tmp_path):

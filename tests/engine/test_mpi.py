@@ -17,15 +17,20 @@ MPIRUN = Path(sys.executable).with_name("mpirun")
 pytestmark = pytest.mark.skipif(not MPIRUN.exists() and not shutil.which("mpirun"), reason="no mpirun")
 
 
-def _run(tmp_path, name, ranks, extra=()):
-    cmd = [sys.executable, "-m", "fibrelammps.cli", "run", "shear-cell", "--quiet", "--out", str(tmp_path / name),
-           "--set", "run.duration=0.1 s", "--set", "hydro.rotational_friction_fix=plugin", *extra]
+def _cli_run(tmp_path, name, ranks, args):
+    """``fibrelammps run ARGS --quiet --out tmp_path/name`` on ``ranks`` MPI ranks; its run directory."""
+    cmd = [sys.executable, "-m", "fibrelammps.cli", "run", *args, "--quiet", "--out", str(tmp_path / name)]
     if ranks > 1:
         cmd = [str(MPIRUN if MPIRUN.exists() else shutil.which("mpirun")), "-np", str(ranks), *cmd]
     r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600,
                        env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     return tmp_path / name
+
+
+def _run(tmp_path, name, ranks, extra=()):
+    return _cli_run(tmp_path, name, ranks, ["shear-cell", "--set", "run.duration=0.1 s",
+                                            "--set", "hydro.rotational_friction_fix=plugin", *extra])
 
 
 def test_two_ranks_reproduce_the_serial_run(tmp_path):
@@ -50,18 +55,9 @@ def test_python_rotational_friction_refuses_mpi_with_a_clear_error(tmp_path):
 
 def test_couette_with_breakage_breaks_the_same_joints_on_two_ranks(tmp_path):
     """Contacts, plugin rotational friction and the breakage callback under MPI."""
-    def run(name, ranks):
-        cmd = [sys.executable, "-m", "fibrelammps.cli", "run", "couette", "--quiet", "--out", str(tmp_path / name),
-               "--set", "run.duration=0.03 s", "--set", "run.output_interval=0.01 s",
-               "--set", "breakage.model=critical", "--set", "breakage.critical_radius=300 um"]
-        if ranks > 1:
-            cmd = [str(MPIRUN if MPIRUN.exists() else shutil.which("mpirun")), "-np", str(ranks), *cmd]
-        r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600,
-                           env={**os.environ, "OMP_NUM_THREADS": "1"})
-        assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-        return tmp_path / name
-
-    s_dir, m_dir = run("s", 1), run("m", 2)
+    args = ["couette", "--set", "run.duration=0.03 s", "--set", "run.output_interval=0.01 s",
+            "--set", "breakage.model=critical", "--set", "breakage.critical_radius=300 um"]
+    s_dir, m_dir = _cli_run(tmp_path, "s", 1, args), _cli_run(tmp_path, "m", 2, args)
     serial, mpi = ((d / "breaks.csv").read_text().splitlines() for d in (s_dir, m_dir))
     assert len(serial) > 2  # the packed cell has joints past 300 um at once
     # the same joints break; round-off differs between the rank layouts and the packed, stiff
@@ -82,20 +78,11 @@ def test_implicit_step_on_two_ranks_follows_the_serial_run(tmp_path):
     """The implicit step's solve (CG through LAMMPS' forward and reverse communication) and its
     shear-aware re-neighbouring under MPI: the dense cell's beads end where the serial run's
     do, to the solver tolerance amplified by the contacts, and the same joints break."""
-    def run(name, ranks):
-        cmd = [sys.executable, "-m", "fibrelammps.cli", "run", "couette", "--quiet", "--out", str(tmp_path / name),
-               "--set", "run.duration=0.02 s", "--set", "run.output_interval=0.01 s",
-               "--set", "numerics.integrator=implicit", "--set", "run.timestep=1e-4 s",
-               "--set", "numerics.implicit_tolerance=1e-10",
-               "--set", "breakage.model=critical", "--set", "breakage.critical_radius=300 um"]
-        if ranks > 1:
-            cmd = [str(MPIRUN if MPIRUN.exists() else shutil.which("mpirun")), "-np", str(ranks), *cmd]
-        r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600,
-                           env={**os.environ, "OMP_NUM_THREADS": "1"})
-        assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
-        return tmp_path / name
-
-    a, b = run("s", 1), run("m", 2)
+    args = ["couette", "--set", "run.duration=0.02 s", "--set", "run.output_interval=0.01 s",
+            "--set", "numerics.integrator=implicit", "--set", "run.timestep=1e-4 s",
+            "--set", "numerics.implicit_tolerance=1e-10",
+            "--set", "breakage.model=critical", "--set", "breakage.critical_radius=300 um"]
+    a, b = _cli_run(tmp_path, "s", 1, args), _cli_run(tmp_path, "m", 2, args)
     pa, pb = read_dump(a / "traj.lammpsdump").positions(), read_dump(b / "traj.lammpsdump").positions()
     moved = np.max(np.linalg.norm(pa[-1] - pa[0], axis=-1))
     assert moved > 1e-3  # the cell did move

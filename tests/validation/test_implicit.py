@@ -16,6 +16,7 @@ import pytest
 
 from conftest import fibre_angle_xy, make_cfg, run_sim
 from fibrelammps.analysis.dump import read_dump
+from fibrelammps.analysis.rotation import tumbling_period
 from fibrelammps.physics.bonds import peak_tension
 from fibrelammps.physics.hydro import jeffery_period
 from fibrelammps.physics.reference import cantilever_linear_tip, cantilever_tip, lowest_bending_mode
@@ -109,10 +110,8 @@ def test_jeffery_period(tmp_path, n_seg, G, dt):
     d = read_dump(out / "traj.lammpsdump")
     t = d.steps * sim.model.dt
     ang = fibre_angle_xy(d.positions())
-    target = ang[0] - math.pi
-    k = int(np.nonzero(ang <= target)[0][0])
-    t_half = t[k - 1] + (target - ang[k - 1]) * (t[k] - t[k - 1]) / (ang[k] - ang[k - 1])
-    assert 2 * t_half == pytest.approx(T, rel=0.03)
+    period = tumbling_period(t, ang)
+    assert period == pytest.approx(T, rel=0.03)
 
 
 CELL = dict(fibres__count=60, fibres__length="0.6 mm", run__output_interval="0.005 s")
