@@ -59,8 +59,11 @@ _TOPOLOGY = {}
 
 def render(overrides: dict, work: Path, name: str) -> tuple[str, float, Simulation]:
     """The rendered input of one variant (the cell is packed once and shared)."""
+    # no settling at rest before t = 0 (the variants start from a given state; the inputs are
+    # edited at their first run command)
     cfg = resolve(file=str(ROOT / "configs" / "paper_cell.toml"),
-                  overrides={"run.output_interval": "1e-2 s", "run.duration": "1e-2 s", **overrides})
+                  overrides={"run.output_interval": "1e-2 s", "run.duration": "1e-2 s",
+                             "numerics.settle_time": "0 s", **overrides})
     sim = Simulation(cfg, run_dir=work / name, progress=False, topology=_TOPOLOGY.get("cell"))
     _TOPOLOGY.setdefault("cell", sim.topology)
     text = sim.render_input()

@@ -44,7 +44,8 @@ def main(argv=None):
     ap.add_argument("--config", default=str(ROOT / "configs" / "paper_cell.toml"))
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="fl-paper-"))
-    cfg = resolve(file=args.config, overrides={"run.output_interval": "1e-3 s", "run.duration": "1e-3 s"})
+    cfg = resolve(file=args.config, overrides={"run.output_interval": "1e-3 s", "run.duration": "1e-3 s",
+                                               "numerics.settle_time": "0 s"})  # its runs are edited below
     t0 = time.perf_counter()
     sim = Simulation(cfg, run_dir=work / "run", progress=False)
     gen = time.perf_counter() - t0

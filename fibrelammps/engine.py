@@ -90,6 +90,10 @@ class Simulation:
             check_resources(cfg, self.model, self.rundir.final)  # before anything is allocated
         rng = np.random.default_rng(self.model.seed)
         self.topology = topology if topology is not None else self.scene.build(cfg, self.model, rng)
+        # the scene's packed start settles at rest before t = 0; a given topology starts as given
+        self.settle = self.model.extras.get("settle") if topology is None else None
+        if self.settle is not None and not self.settle["steps"]:
+            self.settle = None
         m = self.model
         self.system = FibreSystem(self.topology, m.rotational.c_r if m.rotational else 0.0)
         strengths = m.breakage.strengths(self.topology.n_atoms, rng)
@@ -173,6 +177,7 @@ class Simulation:
                              else "delay 0 every 1 check yes"),
             "bend_K": f"{m.bending.K:.12g}",
             "implicit_tol": f"{m.extras['implicit_tolerance']:.6g}",
+            "contact_newton": f"{m.extras['contact_newton']} {m.extras['contact_newton_tolerance']:.6g}",
             "rotational_friction": self.rotfric_kind or "none",
             "output_every": m.output_every,
             "dt": f"{m.dt:.12g}",
@@ -180,6 +185,8 @@ class Simulation:
             "mobile_group": "all",  # the beads the overdamped update moves (a scene may move some itself)
         }
         ctx.update(self.scene.context(self.cfg, m))
+        if self.settle is not None:
+            ctx["settle"] = {"steps": self.settle["steps"], "dt": f"{self.settle['dt_s']:.12g}"}
         return ctx
 
     def render_input(self) -> str:
@@ -441,6 +448,8 @@ class Simulation:
             "breakage_max_joint_angle_change_per_check_rad": 0.0,
             "contacts": None,
             "resumed_at_steps": self.resumed_at,
+            # the packed cell's settling at rest before t = 0 (couette; steps 0: none)
+            "settle": self.settle,
         }
         for op in self.operations:
             summary.update(op.summary())

@@ -25,10 +25,15 @@ def render(template: str, **context) -> str:
 
 
 def split_run(text: str) -> tuple[str, str]:
-    """Split a rendered input into its set-up part (before the first ``run``) and the rest."""
+    """Split a rendered input into its set-up part (before the first ``run`` of the run itself)
+    and the rest. The set-up may hold runs of its own between ``# settle: begin`` and
+    ``# settle: end`` (the packed cell settling at rest before the clock starts)."""
     lines = text.rstrip("\n").split("\n")
+    inside = False
     for k, line in enumerate(lines):
-        if line.strip().startswith("run "):
+        if line.startswith("# settle: "):
+            inside = line.startswith("# settle: begin")
+        if not inside and line.strip().startswith("run "):
             return "\n".join(lines[:k]) + "\n", "\n".join(lines[k:]) + "\n"
     raise ValueError("rendered input has no run command")
 

@@ -61,6 +61,26 @@ class Bending:
         """
         return zeta * spacing**2 / (8.0 * self.K)
 
+    def release_speed(self, zeta: float, alpha: float) -> float:
+        """Speed of the middle bead of a joint bent by alpha the moment it is let go, mm/s.
+
+        The joint's energy K alpha^2/2 with alpha ~ (y_i-1 - 2 y_i + y_i+1)/l puts 2 M/l on
+        the middle bead (and -M/l on each neighbour), which moves at 2 M/(l zeta).
+        """
+        return 2.0 * self.moment(alpha) / (self.segment_length * zeta)
+
+    def kink_relaxation_time(self, zeta: float) -> float:
+        """1/lambda of one joint's own mode (1, -2, 1), s: its stiffness is 6 K/l^2 per bead.
+
+        A lone joint (a three-bead fibre) straightens as alpha(t) = alpha_0 exp(-t/tau) in the
+        small-angle limit; in a longer fibre the kink spreads into slower, longer modes.
+        """
+        return zeta * self.segment_length**2 / (6.0 * self.K)
+
+    def settle_timestep(self, zeta: float, alpha: float, gap: float) -> float:
+        """The step at which a joint let go from alpha moves its fastest bead by at most ``gap``, s."""
+        return gap / self.release_speed(zeta, alpha)
+
 
 def radius_of_curvature(alpha, segment_length):
     """R = l/alpha (mm); infinite for a straight joint."""

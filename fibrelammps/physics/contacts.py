@@ -124,6 +124,8 @@ class ContactCensus:
         Piece pairs (both kinds) closer than 0.9 D.
     n_below_0p5 : int
         Piece pairs closer than 0.5 D.
+    n_below_1p2 : int
+        Piece pairs closer than 1.2 D (pressed harder than A e^(-0.4 B)).
     n_contacts : int
         Piece pairs within the contact cutoff.
     max_pair_force_uN : float
@@ -139,6 +141,7 @@ class ContactCensus:
     n_contacts: int
     max_pair_force_uN: float
     contact_dt_limit_s: float
+    n_below_1p2: int = 0
 
     @property
     def min_D(self) -> float:
@@ -240,4 +243,5 @@ def contact_census(x: np.ndarray, bonds: np.ndarray, box: tuple, *, diameter: fl
         n_contacts=int(close.sum()),
         max_pair_force_uN=float(force.max(initial=0.0)),
         contact_dt_limit_s=zeta / top if top > 0 else inf,
+        n_below_1p2=int(np.sum(dD < 1.2)),
     )

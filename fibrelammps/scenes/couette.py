@@ -68,6 +68,38 @@ def check_cross_section(box: np.ndarray, fibre_length: float, n_min: int) -> Non
             f"{n_min} fibres of this length at this fraction, shorter fibres, or a cell.aspect with Ly, Lz >= L/2")
 
 
+def settle_plan(cfg, model) -> dict:
+    """How the packed cell relaxes at rest before the clock starts (``numerics.settle_*``).
+
+    The packing bends joints up to ``fibres.max_joint_angle``; let go, such a joint moves its
+    middle bead at 2 K alpha/(l zeta) (:meth:`~fibrelammps.physics.bending.Bending.release_speed`).
+    A large implicit step follows the joint to its relaxed shape in one step (exactly, it is
+    linear), but the contacts it runs into are linearised where they stood: measured in the
+    paper cell, the first step of 2.4e-4 s moved beads by 1.3 D and pushed pairs to 0.70 D
+    (3.3 A). Settling at a step where that bead moves at most D/4, for 15 times the relaxation
+    time of one joint, removes it (benchmarks/results/settle.md).
+    """
+    v = cfg.values
+    D, zeta = model.diameter, model.drag.zeta
+    alpha = to_model(v["fibres.max_joint_angle"])
+    dt_s = (model.bending.settle_timestep(zeta, alpha, D / 4.0) if v["numerics.settle_timestep"] == "auto"
+            else to_model(v["numerics.settle_timestep"]))
+    python_fix = v["hydro.rotational_friction"] and v["hydro.rotational_friction_fix"] == "python"
+    if v["numerics.settle_time"] == "auto":
+        # (fibres of one or two segments have no joint to let go)
+        jointed = model.n_segments >= 3
+        time = (15.0 * model.bending.kink_relaxation_time(zeta)
+                if model.dt > dt_s and jointed and not python_fix else 0.0)
+    else:
+        time = to_model(v["numerics.settle_time"])
+        if time > 0 and python_fix:
+            # its callback is attached after the set-up, where the settling runs
+            raise ConfigError("numerics.settle_time: settling needs hydro.rotational_friction_fix = 'plugin' "
+                              "(or hydro.rotational_friction = false)")
+    steps = int(math.ceil(time / dt_s - 1e-9)) if time > 0 else 0
+    return {"time_s": steps * dt_s, "dt_s": dt_s, "steps": steps}
+
+
 class Couette(Scene):
     name = "couette"
     description = ("the paper's shear cell, scaled: dense fibres (30 wt%) with contacts; "
@@ -156,6 +188,9 @@ class Couette(Scene):
 
     def plugins(self, cfg) -> list:
         return ["pair_fibre_contact"] if cfg.values["contact.style"] == "segment" else []
+
+    def model_extras(self, cfg, model) -> dict:
+        return {"settle": settle_plan(cfg, model)}
 
     def build(self, cfg, model, rng):
         v = cfg.values

@@ -6,6 +6,7 @@
 #ifndef FIBRE_JACOBIAN_H
 #define FIBRE_JACOBIAN_H
 
+#include <cmath>
 #include <vector>
 
 struct FibreContactLink {
@@ -16,9 +17,33 @@ struct FibreContactLink {
   double del[3];  // closest-point separation X_i - X_j (for the affine flow term)
 };
 
+// The normal force law of the links, F(d) = A [exp(-B (2d/D - 2)) - ex_cut] for d < d_cut and
+// 0 beyond (ex_cut: the shift that makes it vanish at d_cut, or 0), so that the fix can
+// evaluate it where the step takes a pair. Links with k = 0 are pairs listed beyond d_cut (up
+// to `reach`): geometry only, for pairs that the step may bring into range.
 struct FibreContactJacobian {
   int enabled = 0;
   std::vector<FibreContactLink> links;
+  double A = 0.0, B = 1.0, D = 1.0, d_cut = 0.0, ex_cut = 0.0, reach = 0.0;
+
+  double force(double d) const
+  {
+    return d < d_cut ? A * (std::exp(-B * (2.0 * d / D - 2.0)) - ex_cut) : 0.0;
+  }
+  double stiffness(double d) const
+  {
+    return d < d_cut ? 2.0 * A * B / D * std::exp(-B * (2.0 * d / D - 2.0)) : 0.0;
+  }
+  // The law as the fix's contact iterations see it: below d = D/2 (F = A e^B) continued along
+  // its tangent, so that a trial distance far past contact (a large step's first guess can put
+  // a pair several D through its partner, where the exponential is astronomically large)
+  // gives a finite, useful correction; the balance of any load below A e^B is unchanged.
+  double trial_force(double d) const
+  {
+    const double lo = 0.5 * D;
+    return d < lo ? force(lo) - stiffness(lo) * (d - lo) : force(d);
+  }
+  double trial_stiffness(double d) const { return stiffness(d < 0.5 * D ? 0.5 * D : d); }
 };
 
 #endif

@@ -1,7 +1,7 @@
 // fix fibre/implicit: the overdamped update of the bead chains as one linearised implicit
 // Euler step, so that the stiff bonds, joints and contacts do not limit the time step.
 //
-//   fix ID group fibre/implicit zeta bend K [tol T] [maxiter N] [reneighbor shear|lammps]
+//   fix ID group fibre/implicit zeta bend K [tol T] [maxiter N] [contacts N E] [reneighbor shear|lammps]
 //
 // Model. Each bead moves with the flow plus its force over its drag, zeta (x' - x)/dt =
 // zeta u(x') + F(x'). Linearising F(x') = F(x) - J (x' - x) and leaving the affine part to
@@ -57,8 +57,11 @@
 //
 // Output: a global vector [1] CG iterations of the last step, [2] mean iterations per step,
 // [3] largest iterations, [4] relative residual of the last step, [5] re-neighbourings
-// this fix asked for, [6] steps solved, [7] iterations summed over them (since the fix was
-// defined).
+// this fix asked for, [6] steps solved, [7] iterations summed over them, [8] contact (Newton)
+// iterations summed, [9] steps that took any (since the fix was defined).
+//
+// Contact iterations (contacts N E): Newton on the exponential contact law within the step,
+// see newton_contacts() and the README.
 
 #include "angle.h"
 #include "atom.h"
@@ -75,6 +78,7 @@
 #include "update.h"
 #include "utils.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -137,6 +141,16 @@ class FixFibreImplicit : public Fix {
       } else if (strcmp(arg[iarg], "maxiter") == 0) {
         maxiter = utils::inumeric(FLERR, arg[iarg + 1], false, lmp);
         if (maxiter < 1) error->all(FLERR, "fix fibre/implicit: maxiter must be >= 1");
+      } else if (strcmp(arg[iarg], "contacts") == 0) {
+        // contacts N E: at most N Newton iterations on the contact forces, until each
+        // contact's force at the end of the step is within E of its linearisation (relative
+        // to F, at least A); N = 0: the plain linearised step
+        if (iarg + 2 >= narg) error->all(FLERR, "fix fibre/implicit: contacts needs N and E");
+        newton_max = utils::inumeric(FLERR, arg[iarg + 1], false, lmp);
+        newton_tol = utils::numeric(FLERR, arg[iarg + 2], false, lmp);
+        if (newton_max < 0) error->all(FLERR, "fix fibre/implicit: contacts N must be >= 0");
+        if (newton_tol <= 0.0) error->all(FLERR, "fix fibre/implicit: contacts E must be > 0");
+        iarg++;
       } else if (strcmp(arg[iarg], "reneighbor") == 0) {
         if (strcmp(arg[iarg + 1], "shear") == 0)
           shear_check = true;
@@ -145,11 +159,11 @@ class FixFibreImplicit : public Fix {
         else
           error->all(FLERR, "fix fibre/implicit: reneighbor must be shear or lammps");
       } else
-        error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, maxiter or reneighbor", arg[iarg]);
+        error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, maxiter, contacts or reneighbor", arg[iarg]);
     }
     time_integrate = 1;
     vector_flag = 1;
-    size_vector = 7;
+    size_vector = 9;
     if (shear_check) {
       force_reneighbor = 1;
       next_reneighbor = -1;
@@ -301,7 +315,9 @@ class FixFibreImplicit : public Fix {
     if (n == 3) return last_res;
     if (n == 4) return (double) n_asked;
     if (n == 5) return (double) nsolve;
-    return (double) iter_sum;
+    if (n == 6) return (double) iter_sum;
+    if (n == 7) return (double) newton_sum;
+    return (double) newton_steps;
   }
 
   int pack_forward_comm(int n, int *list, double *buf, int, int *) override
@@ -356,6 +372,10 @@ class FixFibreImplicit : public Fix {
  private:
   double zeta = 1.0, kbend = 0.0, tol = 1.0e-6;
   int maxiter = 500;
+  int newton_max = 8;          // contact Newton iterations per step (0: off)
+  double newton_tol = 0.2;     // their stop: force error / max(F, A) per contact
+  bigint newton_sum = 0, newton_steps = 0;
+  std::vector<double> s_lin, k_lin, d_flow;    // per contact link: linearisation point, stiffness, d + dt n.(M del)
   double *bond_k = nullptr, *bond_r0 = nullptr;
   FibreContactJacobian *jac = nullptr;
   std::vector<double> sol, r, z, p, q, diag, band, ywork;
@@ -508,18 +528,15 @@ class FixFibreImplicit : public Fix {
     cg.clear();
     ck.clear();
     if (!jac) return;
-    const size_t n = jac->links.size();
-    ca.resize(4 * n);
-    cg.resize(12 * n);
-    ck.resize(n);
-    for (size_t l = 0; l < n; l++) {
-      const FibreContactLink &lk = jac->links[l];
+    // links with k = 0 (listed beyond the cutoff, geometry only) take no part
+    for (const FibreContactLink &lk : jac->links) {
+      if (!(lk.k > 0.0)) continue;
       for (int m = 0; m < 4; m++) {
         const bool used = lk.a[m] >= 0;
-        ca[4 * l + m] = used ? lk.a[m] : nall;
-        for (int k = 0; k < 3; k++) cg[12 * l + 3 * m + k] = used ? lk.c[m] * lk.n[k] : 0.0;
+        ca.push_back(used ? lk.a[m] : nall);
+        for (int k = 0; k < 3; k++) cg.push_back(used ? lk.c[m] * lk.n[k] : 0.0);
       }
-      ck[l] = lk.k;
+      ck.push_back(lk.k);
     }
   }
 
@@ -568,7 +585,7 @@ class FixFibreImplicit : public Fix {
     if (jac)
       for (const FibreContactLink &lk : jac->links)
         for (int m = 0; m < 4; m++)
-          if (lk.a[m] >= 0) add_outer(&dg[9 * lk.a[m]], lk.k * lk.c[m] * lk.c[m], lk.n, lk.n);
+          if (lk.a[m] >= 0 && lk.k > 0.0) add_outer(&dg[9 * lk.a[m]], lk.k * lk.c[m] * lk.c[m], lk.n, lk.n);
   }
 
   // y = J u for the affine flow u = M x: each link sees the flow across itself, M times its
@@ -813,6 +830,20 @@ class FixFibreImplicit : public Fix {
 
   // --- the step ----------------------------------------------------------------------------
 
+  // the contact links in their packed form, and the preconditioner: each chain's banded part
+  // of zeta I + dt J (after the contacts' stiffnesses changed, too)
+  void prepare_matrix(int nall)
+  {
+    pack_contacts(nall);
+    diag.assign(9 * (size_t) nall, 0.0);
+    diag_J(diag.data());
+    cvec = nullptr;
+    comm_mode = COMM_DIAG;
+    comm->reverse_comm(this, 9);
+    comm_mode = COMM_VEC;
+    factor_chains(diag.data());
+  }
+
   void solve()
   {
     const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
@@ -820,18 +851,9 @@ class FixFibreImplicit : public Fix {
     const double dt = update->dt;
     // one spare entry past the ghosts: the target of unused contact slots (kept zero in v)
     for (auto *vec : {&sol, &r, &z, &p, &q}) vec->assign(n3 + 3, 0.0);
-    diag.assign(9 * (size_t) nall, 0.0);
     ywork.assign(3 * (size_t) nlocal + BAND, 0.0);
     links();
-    pack_contacts(nall);
-
-    // preconditioner: each chain's banded part of zeta I + dt J
-    diag_J(diag.data());
-    cvec = nullptr;
-    comm_mode = COMM_DIAG;
-    comm->reverse_comm(this, 9);
-    comm_mode = COMM_VEC;
-    factor_chains(diag.data());
+    prepare_matrix(nall);
 
     // right-hand side b = dt F - dt^2 J u (in r)
     flow_term(r.data());
@@ -843,7 +865,7 @@ class FixFibreImplicit : public Fix {
     zero_ghosts(r.data(), 3);
 
     const double bnorm = sqrt(dot_local(r.data(), r.data()));
-    int it = 0;
+    int it = 0, newton = 0;
     double res = 0.0;
     if (bnorm > 0.0) {
       // start from the last step's displacement (the non-affine motion changes little from
@@ -854,37 +876,8 @@ class FixFibreImplicit : public Fix {
         for (int i = 0; i < 3 * nlocal; i++) r[i] -= q[i];
         for (int i = nlocal; i < nall; i++) sol[3 * i] = sol[3 * i + 1] = sol[3 * i + 2] = 0.0;
       }
-      res = sqrt(dot_local(r.data(), r.data())) / bnorm;
-      precondition(r.data(), z.data());
-      std::copy(z.begin(), z.begin() + 3 * nlocal, p.begin());
-      double rz = dot_local(r.data(), z.data());
-      // (the warm start may already solve it: at rest, or when nothing changed)
-      for (it = res <= tol ? 0 : 1; it >= 1 && it <= maxiter; it++) {
-        forward(p.data());
-        apply_A(p.data(), q.data());
-        const double pq = dot_local(p.data(), q.data());
-        if (!(pq > 0.0)) break;    // exhausted (A is positive definite on the group)
-        const double alpha = rz / pq;
-        for (int i = 0; i < 3 * nlocal; i++) {
-          sol[i] += alpha * p[i];
-          r[i] -= alpha * q[i];
-        }
-        res = sqrt(dot_local(r.data(), r.data())) / bnorm;
-        if (res <= tol) break;
-        precondition(r.data(), z.data());
-        const double rz_new = dot_local(r.data(), z.data());
-        const double beta = rz_new / rz;
-        rz = rz_new;
-        for (int i = 0; i < 3 * nlocal; i++) p[i] = z[i] + beta * p[i];
-      }
-      if (it > maxiter) {
-        if (!std::isfinite(res))
-          error->all(FLERR, "fix fibre/implicit: the step solve produced NaN at step {} (positions or forces "
-                            "are not finite: the run went unstable before this step)", update->ntimestep);
-        error->all(FLERR, "fix fibre/implicit: the step solve did not converge in {} iterations at step {} "
-                          "(relative residual {:.3g} > tol {:.3g}); raise maxiter or lower the time step",
-                   maxiter, update->ntimestep, res, tol);
-      }
+      it = pcg(bnorm, res, tol);
+      if (jac && newton_max > 0) it += newton_contacts(bnorm, res, newton);
     }
     // remember the displacement by atom ID for the next step's start
     prev_tag.resize(nlocal);
@@ -899,6 +892,127 @@ class FixFibreImplicit : public Fix {
     if (it > max_iter_seen) max_iter_seen = it;
     iter_sum += it;
     nsolve++;
+  }
+
+  // Preconditioned CG on (zeta I + dt J) sol = b from the current sol and its residual r
+  // (owned atoms), until |r| <= stop |b| (stop >= tol); returns the iterations, res = |r| / |b|
+  // at the end.
+  int pcg(double bnorm, double &res, double stop)
+  {
+    const int nlocal = atom->nlocal;
+    res = sqrt(dot_local(r.data(), r.data())) / bnorm;
+    if (res <= stop) return 0;    // the warm start may already solve it: at rest, or nothing changed
+    precondition(r.data(), z.data());
+    std::copy(z.begin(), z.begin() + 3 * nlocal, p.begin());
+    double rz = dot_local(r.data(), z.data());
+    int it;
+    for (it = 1; it <= maxiter; it++) {
+      forward(p.data());
+      apply_A(p.data(), q.data());
+      const double pq = dot_local(p.data(), q.data());
+      if (!(pq > 0.0)) break;    // exhausted (A is positive definite on the group)
+      const double alpha = rz / pq;
+      for (int i = 0; i < 3 * nlocal; i++) {
+        sol[i] += alpha * p[i];
+        r[i] -= alpha * q[i];
+      }
+      res = sqrt(dot_local(r.data(), r.data())) / bnorm;
+      if (res <= stop) break;
+      precondition(r.data(), z.data());
+      const double rz_new = dot_local(r.data(), z.data());
+      const double beta = rz_new / rz;
+      rz = rz_new;
+      for (int i = 0; i < 3 * nlocal; i++) p[i] = z[i] + beta * p[i];
+    }
+    if (it > maxiter) {
+      if (!std::isfinite(res))
+        error->all(FLERR, "fix fibre/implicit: the step solve produced NaN at step {} (positions or forces "
+                          "are not finite: the run went unstable before this step)", update->ntimestep);
+      error->all(FLERR, "fix fibre/implicit: the step solve did not converge in {} iterations at step {} "
+                        "(relative residual {:.3g} > tol {:.3g}); raise maxiter or lower the time step",
+                 maxiter, update->ntimestep, res, tol);
+    }
+    return it;
+  }
+
+  // Newton iterations on the contact forces. The linear step takes each contact's normal force
+  // as f(s0) - k (s - s0) of its distance s at the end of the step; the law is exponential
+  // (convex), so a pair that the step closes by more than its decay length D/(2B) meets a much
+  // larger force than the line says, and a large step drives it into contact (measured in the
+  // paper cell: 1.05 D at 4.8e-4 s where small steps keep 1.24 D). Each iteration evaluates the
+  // law at every contact's new distance s = n.(del + C sol) + dt n.(M del) (normal and lever
+  // weights kept), re-linearises there and solves the correction with the same CG: the rest
+  // of the system is linear already. It stops when every contact's force is within newton_tol
+  // of its line (relative to f, at least A: fainter contacts bend nothing); pairs listed beyond the cutoff (k = 0) join when the
+  // step brings them into range. Returns the CG iterations spent; newton = Newton iterations.
+  int newton_contacts(double bnorm, double &res, int &newton)
+  {
+    const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
+    const double dt = update->dt;
+    const size_t nl = jac->links.size();
+    double M[3][3];
+    fibre_affine_rate(domain->h_rate, domain->h_inv, M);
+    s_lin.resize(nl);
+    k_lin.resize(nl);
+    d_flow.resize(nl);
+    for (size_t l = 0; l < nl; l++) {
+      const FibreContactLink &lk = jac->links[l];
+      double mdel[3];
+      for (int r0 = 0; r0 < 3; r0++) mdel[r0] = M[r0][0] * lk.del[0] + M[r0][1] * lk.del[1] + M[r0][2] * lk.del[2];
+      s_lin[l] = dot3(lk.n, lk.del);
+      d_flow[l] = s_lin[l] + dt * dot3(lk.n, mdel);
+      k_lin[l] = lk.k;
+    }
+    const double A = jac->A;
+    int spent = 0;
+    int *mask = atom->mask;
+    for (newton = 0;; newton++) {
+      // each contact's distance at the end of the step, and its force's departure from the line
+      forward(sol.data());
+      std::fill(q.begin(), q.end(), 0.0);
+      double worst = 0.0;
+      for (size_t l = 0; l < nl; l++) {
+        FibreContactLink &lk = jac->links[l];
+        double cd[3] = {0.0, 0.0, 0.0};
+        for (int m = 0; m < 4; m++)
+          if (lk.a[m] >= 0)
+            for (int k = 0; k < 3; k++) cd[k] += lk.c[m] * sol[3 * lk.a[m] + k];
+        const double s_new = d_flow[l] + dot3(lk.n, cd);
+        const double f_new = jac->trial_force(s_new);
+        const double err = f_new - (jac->trial_force(s_lin[l]) - k_lin[l] * (s_new - s_lin[l]));
+        const double scale = std::fabs(f_new) > A ? std::fabs(f_new) : A;
+        if (std::fabs(err) > worst * scale) worst = std::fabs(err) / scale;
+        // the next linearisation, and its right-hand side dt err g on the link's atoms
+        s_lin[l] = s_new;
+        k_lin[l] = jac->trial_stiffness(s_new);
+        for (int m = 0; m < 4; m++)
+          if (lk.a[m] >= 0)
+            for (int k = 0; k < 3; k++) q[3 * lk.a[m] + k] += dt * err * lk.c[m] * lk.n[k];
+      }
+      double all = 0.0;
+      MPI_Allreduce(&worst, &all, 1, MPI_DOUBLE, MPI_MAX, world);
+      if (all <= newton_tol || newton >= newton_max) break;
+      // R(sol) = (b - A_old sol) + dt sum err g; the correction solves A_new d = R
+      reverse(q.data());
+      for (int i = 0; i < nlocal; i++)
+        if (mask[i] & groupbit)
+          for (int k = 0; k < 3; k++) r[3 * i + k] += q[3 * i + k];
+      for (size_t l = 0; l < nl; l++) jac->links[l].k = k_lin[l];
+      prepare_matrix(nall);
+      // each correction is solved to the step's own tolerance: an inexact one (say to a tenth
+      // of its residual) saves iterations but makes the point the next linearisation sits at
+      // follow the CG's path, which round-off (the ranks' summation order) changes: two ranks
+      // then drift from the serial run at the level of the corrections, not of round-off
+      const int done = pcg(bnorm, res, tol);
+      spent += done;
+      if (done == 0) {    // the correction is below the solve's own tolerance
+        newton++;
+        break;
+      }
+    }
+    if (newton > 0) newton_steps++;
+    newton_sum += newton;
+    return spent;
   }
 
   // sol = the previous step's displacement, matched by atom ID (scaled to this step); false

@@ -389,7 +389,18 @@ class PairFibreContact : public Pair {
     const Line *Ln = lines.data();
     // linearised normal forces for fix fibre/implicit (kept from this call to the next)
     const bool want_jac = jac.enabled != 0;
-    if (want_jac) jac.links.clear();
+    // with the implicit fix, listed pairs up to d_cut + prune are handed over too (geometry
+    // only): its contact iterations see pairs that the step brings into range
+    const double look = want_jac ? d_cut + prune : d_cut, look_sq = look * look;
+    if (want_jac) {
+      jac.links.clear();
+      jac.A = A;
+      jac.B = B;
+      jac.D = D;
+      jac.d_cut = d_cut;
+      jac.ex_cut = ex_cut;
+      jac.reach = look;
+    }
     const double k_pref = A * 2.0 * B / D;
 
     for (int i = 0; i < nlocal; i++) {
@@ -402,7 +413,7 @@ class PairFibreContact : public Pair {
       const bool segi = is_segment(ki);
       const int loi = pi.lo, hii = pi.hi;
       const double cix = pi.c[0], ciy = pi.c[1], ciz = pi.c[2];
-      const double radi = pi.rad + d_cut;
+      const double radi = pi.rad + look;
       const int *jlist = pj_all + pstart[i];
       const int jnum = pstart[i + 1] - pstart[i];
 
@@ -419,7 +430,7 @@ class PairFibreContact : public Pair {
         const int loj = pj.lo, hij = pj.hi;
         const Line &li = Ln[i], &lj = Ln[j];
 
-        if (segi && segj && !lines_within(li, lj, d_cut_sq)) continue;
+        if (segi && segj && !lines_within(li, lj, look_sq)) continue;
 
         // closest points, always computed in the same order (by tag of the lower bead, then
         // by position) so that the two owners of a two-bead fragment decide its half alike
@@ -443,14 +454,15 @@ class PairFibreContact : public Pair {
         double Xj[3] = {lj.p0[0] + t * lj.u[0], lj.p0[1] + t * lj.u[1], lj.p0[2] + t * lj.u[2]};
         double del[3] = {Xi[0] - Xj[0], Xi[1] - Xj[1], Xi[2] - Xj[2]};
         double dsq = dot3(del, del);
-        if (dsq >= d_cut_sq) continue;
+        if (dsq >= look_sq) continue;
+        const bool beyond = dsq >= d_cut_sq;    // a geometry-only link (no force)
         double d = sqrt(dsq);
         if (segj) check_length(j, tag);
 
         double n[3];
         unit_normal(del, d, pi, pj, li, lj, n);
 
-        double ex = exp(-B * (two_over_D * d - 2.0));
+        double ex = beyond ? 0.0 : exp(-B * (two_over_D * d - 2.0));
         double fn = A * (ex - ex_cut);
         double F[3] = {fn * n[0], fn * n[1], fn * n[2]};    // force on i's piece
         if (want_jac) {
@@ -470,6 +482,7 @@ class PairFibreContact : public Pair {
           lk.k = k_pref * ex;
           jac.links.push_back(lk);
         }
+        if (beyond) continue;
 
         if (friction && fn > 0.0) {
           double du[3];

@@ -74,17 +74,25 @@ def test_couette_with_breakage_breaks_the_same_joints_on_two_ranks(tmp_path):
     assert np.allclose(ls[["Ln_mm", "Lw_mm"]].iloc[-1], lm[["Ln_mm", "Lw_mm"]].iloc[-1], rtol=1e-9)
 
 
-def test_implicit_step_on_two_ranks_follows_the_serial_run(tmp_path):
+@pytest.mark.parametrize("newton,bound", [(0, 1e-6), (8, 5e-2)], ids=["linear", "contact-iterations"])
+def test_implicit_step_on_two_ranks_follows_the_serial_run(tmp_path, newton, bound):
     """The implicit step's solve (CG through LAMMPS' forward and reverse communication) and its
     shear-aware re-neighbouring under MPI: the dense cell's beads end where the serial run's
-    do, to the solver tolerance amplified by the contacts, and the same joints break."""
+    do, to the solver tolerance amplified by the contacts, and the same joints break at the same
+    checks. With the contact iterations (the default) the trajectories agree less closely: their
+    start is a threshold, which round-off (the ranks' summation order) can tip at a step
+    (measured: one step of 200 took an iteration on one layout and not on the other, and the
+    dense cell carried the difference to 1.7e-2 of the motion); the breaks still agree."""
     args = ["couette", "--set", "run.duration=0.02 s", "--set", "run.output_interval=0.01 s",
             "--set", "numerics.integrator=implicit", "--set", "run.timestep=1e-4 s",
-            "--set", "numerics.implicit_tolerance=1e-10",
+            "--set", "numerics.implicit_tolerance=1e-10", "--set", f"numerics.contact_newton={newton}",
+            "--set", "numerics.settle_time=0 s",
             "--set", "breakage.model=critical", "--set", "breakage.critical_radius=300 um"]
     a, b = _cli_run(tmp_path, "s", 1, args), _cli_run(tmp_path, "m", 2, args)
     pa, pb = read_dump(a / "traj.lammpsdump").positions(), read_dump(b / "traj.lammpsdump").positions()
     moved = np.max(np.linalg.norm(pa[-1] - pa[0], axis=-1))
     assert moved > 1e-3  # the cell did move
-    assert np.max(np.abs(pa - pb)) < 1e-6 * max(moved, 1e-3)
-    assert (a / "breaks.csv").read_text() == (b / "breaks.csv").read_text()
+    assert np.max(np.abs(pa - pb)) < bound * max(moved, 1e-3)
+    ba, bb = (pd.read_csv(d / "breaks.csv") for d in (a, b))
+    assert len(ba) > 5 and ba.iloc[:, :5].equals(bb.iloc[:, :5])  # the same joints, at the same checks
+    assert np.allclose(ba.iloc[:, 5], bb.iloc[:, 5], rtol=1e-9 if newton == 0 else 1e-3)

@@ -102,3 +102,53 @@ def test_large_amplitude_relaxation_matches_converged_reference(tmp_path):
     moved = np.max(np.abs(ref[-1] - ref[0]))
     assert moved > 0.5 * L_SEG  # it relaxed a long way
     assert np.max(np.abs(pos - ref)) < 0.01 * moved
+
+
+def _lone_joint_rates(alpha, K, zeta, l):
+    """A lone joint of two rigid rods (three beads of drag zeta), bent by alpha, straightening
+    at rest: (d alpha/dt, the middle bead's speed) at that angle. With the centre of mass fixed,
+    the middle bead sits 2h/3 above it and the outer beads h/3 below and c to either side
+    (h = l sin(alpha/2), c = l cos(alpha/2)); the drag dissipates
+    zeta (l^2/4) [2/3 cos^2(alpha/2) + 2 sin^2(alpha/2)] alpha'^2, the joint releases K alpha alpha'."""
+    g = 2.0 / 3.0 * math.cos(alpha / 2) ** 2 + 2.0 * math.sin(alpha / 2) ** 2
+    rate = 4.0 * K * alpha / (zeta * l**2 * g)
+    return rate, (l / 3.0) * math.cos(alpha / 2) * rate
+
+
+@pytest.mark.parametrize("alpha", [0.01, 0.2, 0.5])
+def test_a_released_joint_moves_and_straightens_as_the_settle_plan_assumes(tmp_path, alpha):
+    """A lone joint (three beads) bent by alpha and let go at rest, in LAMMPS at a step far
+    below its relaxation time, against the rigid-rod analysis (_lone_joint_rates): the joint's
+    rate and the middle bead's speed within 2 % (the bonds are springs); in the small-angle limit
+    these are 1/Bending.kink_relaxation_time and Bending.release_speed, the numbers the packed
+    cell's settling is planned from, and release_speed bounds the speed at any angle (so the
+    settle step is on the safe side)."""
+    from fibrelammps.physics.bending import Bending
+    from fibrelammps.physics.breakage import bead_angles
+
+    zeta = 3 * math.pi * 200.0 * L_SEG
+    bend = Bending(E_GLASS, D, L_SEG)
+    tau = bend.kink_relaxation_time(zeta)
+    h, c = L_SEG * math.sin(alpha / 2), L_SEG * math.cos(alpha / 2)
+    x0 = np.array([[0.5, 0.6, 0.6], [0.5 + c, 0.6 + h, 0.6], [0.5 + 2 * c, 0.6, 0.6]])
+    topo = Topology.from_chains([x0], np.array([1.2, 1.2, 1.2]), 1e-7)
+    cfg = make_cfg("single-fibre", fibres__length="0.3 mm", flow__shear_rate="0 1/s",
+                   hydro__rotational_friction=False, run__duration=f"{tau / 10} s",
+                   run__output_interval=f"{tau / 100} s", run__timestep=f"{tau / 20000} s")
+    sim, out, _ = run_sim(cfg, tmp_path / "kink", topology=topo)
+    d = read_dump(out / "traj.lammpsdump")
+    t = d.steps * sim.model.dt
+    pos = d.positions()
+    box = (1.2, 1.2, 1.2, 0.0, 0.0, 0.0)
+    angle = np.array([bead_angles(p, np.array([[0, 1], [1, 2]]), box)[1] for p in pos])
+    assert angle[0] == pytest.approx(alpha, rel=1e-6)
+    # rates at the start, from a quadratic through the first frames
+    rate = -np.polyfit(t[:6], angle[:6], 2)[1]
+    speed = -np.polyfit(t[:6], pos[:6, 1, 1], 2)[1]
+    ref_rate, ref_speed = _lone_joint_rates(alpha, bend.K, zeta, L_SEG)
+    assert rate == pytest.approx(ref_rate, rel=0.02)
+    assert speed == pytest.approx(ref_speed, rel=0.02)
+    if alpha < 0.05:
+        assert rate / alpha == pytest.approx(1.0 / tau, rel=0.01)
+        assert speed == pytest.approx(bend.release_speed(zeta, alpha), rel=0.01)
+    assert speed <= bend.release_speed(zeta, alpha) * (1 + 1e-9)

@@ -53,3 +53,46 @@ def test_a_too_weak_A_trips_the_warning(tmp_path):
     assert (c["n_pairs_below_0.5D"] > 0).any() and c.min_between_D.min() < 0.5
     assert summary["contacts"]["max_pairs_below_0.5D"] > 0
     assert any("do not hold" in m for m in json.loads((out / "summary.json").read_text())["messages"])
+
+
+# a cell whose packing bends joints up to the 0.5 rad limit: 150 fibres of 1 mm at 30 wt%
+PACKED = dict(fibres__count=150, fibres__length="1.0 mm", numerics__integrator="implicit",
+              run__timestep="2.4e-4 s", run__duration="1.2e-3 s", run__output_interval="2.4e-4 s")
+
+
+def test_the_packed_cell_settles_at_rest_before_a_large_step(tmp_path):
+    """Started at once with a large implicit step, the packed cell's bent joints snap straight in
+    its first steps (bonds strained > 2 %, contacts pressed); settled at rest first (the default
+    for a step above the settle step) it starts relaxed: bonds within 1.5 %, every pair >= 1.2 D
+    (1.34 D at rest). The plan is recorded in summary.json, its run sits between the input's
+    settle markers, and the clock starts after it (t = 0 at the settled state)."""
+    from fibrelammps.physics.bending import Bending
+
+    cfg = make_cfg("couette", **PACKED)
+    sim, out, summary = run_sim(cfg, tmp_path / "settled")
+    plan = summary["settle"]
+    bend, zeta = sim.model.bending, sim.model.drag.zeta
+    assert plan["dt_s"] == pytest.approx(bend.settle_timestep(zeta, 0.5, sim.model.diameter / 4))
+    assert plan["time_s"] == pytest.approx(15 * bend.kink_relaxation_time(zeta), rel=0.05)
+    assert plan["steps"] * plan["dt_s"] == pytest.approx(plan["time_s"])
+    text = (out / "in.lammps").read_text()
+    assert "# settle: begin" in text and f"run             {plan['steps']} post no" in text
+    assert summary["steps"] == 5 and summary["simulated_time_s"] == pytest.approx(1.2e-3)
+    c = pd.read_csv(out / "contacts.csv")
+    assert (c.min_between_D >= 1.2).all(), c.min_between_D.tolist()
+    assert summary["max_bond_strain"] < 0.015
+    _, _, snapped = run_sim(make_cfg("couette", numerics__settle_time="0 s", **PACKED), tmp_path / "snapped")
+    assert snapped["settle"] is None
+    assert snapped["max_bond_strain"] > 0.02
+
+
+def test_no_settling_for_explicit_steps_or_a_resumed_run(tmp_path):
+    """The explicit step is already below the settle step: nothing to settle. A run continued from
+    a checkpoint starts from its settled state and does not settle again."""
+    from fibrelammps.engine import Simulation
+
+    explicit = Simulation(make_cfg("couette", **CELL), run_dir=tmp_path / "e", progress=False)
+    assert explicit.settle is None and "# settle" not in explicit.render_input()
+    sim = Simulation(make_cfg("couette", **PACKED), run_dir=tmp_path / "i", progress=False)
+    assert sim.settle["steps"] > 0 and "# settle: begin" in sim.render_input()
+    assert "# settle" not in sim._resume_setup("ckpt/state.restart")

@@ -170,3 +170,55 @@ def test_a_step_twice_the_accuracy_bound_is_warned_and_stays_accurate(tmp_path):
     pos = read_dump(out / "traj.lammpsdump").positions()
     t = np.arange(len(pos)) * 20 * dt
     assert tumbling_period(t, fibre_angle_xy(pos)) == pytest.approx(T, rel=0.01)
+
+
+def _pressed_crossing(tmp_path, dt, newton, push, name):
+    """Two 0.6 mm fibres crossing at right angles 2 D apart at rest (within the contact cutoff), pressed together by
+    ``push`` (uN, on the two beads of each fibre's crossing segment, so that the contact takes
+    it without bending either fibre): the centre-line distance at every step."""
+    n = 6
+    s = L_SEG * (np.arange(n) - (n - 1) / 2)
+    up = np.column_stack([np.full(n, 0.6), np.full(n, 0.6 + D), 0.6 + s])
+    lo = np.column_stack([0.6 + s, np.full(n, 0.6 - D), np.full(n, 0.6)])
+    topo = Topology.from_chains([up, lo], np.array([1.2, 1.2, 1.2]), 1e-7)
+    cfg = make_cfg("couette", fibres__length="0.6 mm", flow__shear_rate="0 1/s", contact__A="500 mN",
+                   hydro__rotational_friction=False, run__timestep=f"{dt!r} s", run__duration=f"{10 * dt!r} s",
+                   run__output_interval=f"{dt!r} s", numerics__contact_newton=newton, **IMPLICIT)
+    extra = ["group upmid id 3 4", "group lomid id 9 10",
+             f"fix pushdown upmid addforce 0.0 {-push / 2!r} 0.0", f"fix pushup lomid addforce 0.0 {push / 2!r} 0.0"]
+    sim, out, summary = run_sim(cfg, tmp_path / name, topology=topo, extra_commands=extra)
+    c = pd.read_csv(out / "contacts.csv")
+    return c.min_between_D.to_numpy(), summary
+
+
+@pytest.mark.parametrize("push_over_A", [0.1, 0.4, 1.2])
+def test_a_large_step_presses_a_contact_to_its_balance_without_overshoot(tmp_path, push_over_A):
+    """A crossing pressed shut by a steady push comes to rest where the contact force balances it,
+    F(d_eq) = push (eq. 14, shifted at d_cut: an independent root here). A step of 1e-3 s would
+    carry the fibres 5-60 D towards each other (the explicit contact limit is ~1e-6 s). With the
+    contact iterations (the default) the first step lands on d_eq from above and stays there.
+    The control, the linearised step alone, takes the pair past its balance, where the
+    exponential law pushes far harder than its tangent said: it overshoots, or the fibres pass
+    through each other, or the run stops."""
+    from scipy.optimize import brentq
+
+    from fibrelammps.diagnosis import SimulationUnstable
+
+    A, B = 5.0e5, 2.0
+    d_cut = D * (1.0 + math.log(1.0 / 2.5e-3) / (2.0 * B))
+    law = lambda d: A * (math.exp(-B * (2 * d / D - 2)) - math.exp(-B * (2 * d_cut / D - 2)))
+    push = push_over_A * A
+    d_eq = brentq(lambda d: law(d) - push, 0.2 * D, d_cut) / D
+    dist, summary = _pressed_crossing(tmp_path, 1e-3, 8, push, "newton")
+    assert summary["implicit_solver"]["contact_newton_iterations"] > 0
+    # the iterations stop when the force is within 0.2 max(F, A) of its line
+    # (numerics.contact_newton_tolerance): ln(1 + 0.2 max(F, A)/F)/(2B) D of the balance at most
+    # (0.27 D at 0.1 A, 0.05 D at 1.2 A); the next steps settle on it
+    slack = math.log(1.0 + 0.2 * max(push, A) / push) / (2 * B)
+    assert dist[1:].min() > d_eq - slack - 0.005, (dist[:6], d_eq)
+    assert np.abs(dist[3:] - d_eq).max() < 0.005, (dist[:6], d_eq)
+    try:
+        plain, _ = _pressed_crossing(tmp_path, 1e-3, 0, push, "plain")
+    except SimulationUnstable:
+        return
+    assert plain[1:].min() < d_eq - 0.4 or np.isinf(plain[1:]).any(), (plain[:6], d_eq)

@@ -120,9 +120,11 @@ def test_a_chain_is_solved_exactly_by_its_preconditioner(tmp_path, n_fibres, len
     0.5 rad, across the periodic box (fibres longer than it cross several times), at a step 5x
     the explicit bending limit and far beyond the bonds'. A preconditioner that dropped the joints' couplings or cut the
     chains at the box would take tens (measured: 30-85 in this cell)."""
+    # (as packed, unsettled; the contact iterations off: they act on the contacts' own law)
     cfg = make_cfg("couette", fibres__count=n_fibres, fibres__length=length, flow__shear_rate=G,
                    contact__A="1e-9 mN", run__duration="0.01 s", run__timestep="2.5e-4 s",
-                   run__output_interval="0.005 s", **IMPLICIT)
+                   run__output_interval="0.005 s", numerics__settle_time="0 s", numerics__contact_newton=0,
+                   **IMPLICIT)
     sim, out, summary = run_sim(cfg, tmp_path / "free")
     m = sim.model
     assert m.dt > 4 * m.timestep.explicit_limits["bending"] and m.dt > 20 * m.drag.zeta / (2 * m.bonds.k)
