@@ -65,6 +65,7 @@
 
 #include <cmath>
 #include <algorithm>
+#include <cstdint>
 #include <cstring>
 #include <vector>
 
@@ -187,7 +188,7 @@ class PairFibreContact : public Pair {
     writedata = 0;
     manybody_flag = 0;
     centroidstressflag = CENTROID_NOTAVAIL;
-    nextra = 5;
+    nextra = 7;
     pvector = new double[nextra];
     for (int k = 0; k < nextra; k++) pvector[k] = 0.0;
     fwd = nullptr;
@@ -326,6 +327,12 @@ class PairFibreContact : public Pair {
       vreg = 1.0e-6 * D / update->dt;
 
     small_len2 = 1.0e-24 * l_max * l_max;
+    // listing radii of the pair list (see Pair list): a quarter of the margin for the affine
+    // strain, the rest for the motion of the two pieces
+    list_R0 = d_cut + prune;
+    list_beta = prune / (4.0 * list_R0);
+    list_tau = 0.5 * ((1.0 - list_beta) * list_R0 - d_cut);
+    list_cq = (1.0 + list_beta) / (1.0 - list_beta);
     partner_stamp = -1;    // rebuild the partner cache and the pair list on the next compute
     inner_valid = false;
     // no LAMMPS neighbour list: the style keeps its own (see Pair list)
@@ -372,7 +379,10 @@ class PairFibreContact : public Pair {
     if (list_stamp != neighbor->ncalls || stamp_before != partner_stamp || list_nall != nall ||
         (int) inner_start.size() != nlocal + 1)
       inner_valid = false;
-    if (!inner_valid || prune <= 0.0 || inner_stale(nall, x)) build_pairs(nall, x, tag);
+    if (!inner_valid || prune <= 0.0)
+      build_pairs(nall, x, tag);
+    else
+      update_pairs(nall, x, tag);
     const int *pstart = inner_start.data(), *pj_all = inner_j.data();
 
     const bool friction = mu_f > 0.0;
@@ -528,6 +538,8 @@ class PairFibreContact : public Pair {
     pvector[2] = overlap_sum;
     pvector[3] = (double) inner_j.size();
     pvector[4] = (double) inner_builds;
+    pvector[5] = (double) pieces_refreshed;
+    pvector[6] = (double) pieces_checked;
 
     if (vflag_fdotr) virial_fdotr_compute();
   }
@@ -538,7 +550,8 @@ class PairFibreContact : public Pair {
     bytes += (double) nmax * (2 * sizeof(int) + sizeof(Piece) + sizeof(Line));
     bytes += (double) (cell_head.capacity() + cell_next.capacity()) * sizeof(int);
     bytes += (double) (inner_start.capacity() + inner_j.capacity()) * sizeof(int);
-    bytes += (double) xref.capacity() * sizeof(double);
+    bytes += (double) (yref.capacity() + motion.capacity()) * sizeof(double);
+    bytes += (double) (new_start.capacity() + new_j.capacity()) * sizeof(int);
     return bytes;
   }
 
@@ -571,16 +584,26 @@ class PairFibreContact : public Pair {
   // the pair list (CSR over the owned atoms) and the reference state it was built at:
   // positions of all atoms, box h and origin; the cell list it was built with
   std::vector<int> inner_start, inner_j;
-  std::vector<double> xref;
-  double href[6] = {1.0, 1.0, 1.0, 0.0, 0.0, 0.0}, lo_ref[3] = {0.0, 0.0, 0.0};
+  std::vector<double> yref;    // per piece: its beads' pre-images in the box href (6 doubles)
+  double href[6] = {1.0, 1.0, 1.0, 0.0, 0.0, 0.0};
+  std::vector<double> h_events;    // the box h at the full build and at each refresh since
+  double list_R0 = 0.0, list_beta = 0.0, list_tau = 0.0, list_cq = 1.0;    // see Pair list
+  std::vector<double> motion;    // per piece: motion bound since its reference
+  std::vector<char> fresh_flag;    // per piece: re-searched at this compute
+  std::vector<uint64_t> fresh_pairs;    // (row << 32 | partner) found by the re-search
+  std::vector<int> new_start, new_j;    // the merged list, swapped in
   bool inner_valid = false;
   bigint inner_builds = 0;
+  bigint pieces_refreshed = 0, pieces_checked = 0;
   bigint list_stamp = -1;
   int list_nall = -1;
   std::vector<int> cell_head, cell_next, sorted;    // cell list: CSR starts, cell per atom
   std::vector<tagint> stag;    // tags in cell order (the ghost rule before any geometry)
   std::vector<double> soa;    // per binned atom, sorted by cell: centre and radius
   std::vector<char> missing;
+  double bin_rmax = 0.0, cell_lo[3] = {0.0, 0.0, 0.0}, cell_inv[3] = {1.0, 1.0, 1.0},
+         cell_w[3] = {1.0, 1.0, 1.0};    // geometry of the cell list
+  int cell_nb[3] = {1, 1, 1};
   bigint partner_stamp;
   int partner_nall;
 
@@ -754,63 +777,66 @@ class PairFibreContact : public Pair {
     return above(cj, ci);
   }
 
-  // The pair list: for every owned piece, the partners within d_cut + prune (exact piece
-  // distance), found through a cell list over the centres of all owned and ghost pieces.
-  void build_pairs(int nall, double **x, tagint *tag)
+  // Marks the ghost pieces that cannot be used (partner absent, or only a wrong image of it:
+  // a piece longer than l_max) and finds the largest bounding-sphere radius. Such a ghost is
+  // binned at its bead and is an error only within the bead distance 2 l_max + d_cut + skin
+  // of an owned bead, where comm_modify cutoff >= 3 l_max + d_cut + skin promises the partner.
+  void mark_missing(int nall, tagint *tag)
   {
     const int nlocal = atom->nlocal;
-    const double reach = d_cut + prune, reach_sq = reach * reach;
     const Piece *P = pieces.data();
-    const Line *Ln = lines.data();
-    // A ghost whose partner is absent has no piece, and one far out in the ghost shell may see
-    // only a wrong image of its partner (a piece longer than l_max): both are binned at the
-    // bead, and are an error only within the bead distance 2 l_max + d_cut + skin of an owned
-    // bead, where comm_modify cutoff >= 3 l_max + d_cut + skin promises the partner.
-    const double promise_sq = (cut_bead + neighbor->skin) * (cut_bead + neighbor->skin);
     const double lmax_sq = l_max * l_max;
-    std::vector<char> &miss = missing;
-    miss.assign(nall, 0);
-    double rmax = 0.0, lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+    missing.assign(nall, 0);
+    bin_rmax = 0.0;
     for (int a = 0; a < nall; a++) {
       const int k = P[a].kind;
       if (k == OWN_NONE) continue;
       if (k == OWN_MISSING && a < nlocal)
         error->one(FLERR, "pair fibre/contact: bonded partner of atom {} not found", tag[a]);
-      if (k == OWN_MISSING) miss[a] = 1;
+      if (k == OWN_MISSING) missing[a] = 1;
       if (a >= nlocal && is_segment(k)) {
         const double len = 2.0 * P[a].rad / P[a].span;
-        if (len * len > lmax_sq) miss[a] = 1;
+        if (len * len > lmax_sq) missing[a] = 1;
       }
+      if (!missing[a] && P[a].rad > bin_rmax) bin_rmax = P[a].rad;
+    }
+  }
+
+  // A cell list over the centres of all owned and ghost pieces (a bead for a marked ghost),
+  // cells of half the widest reach 2 r_max + reach; the centres sorted by cell, contiguous
+  // (the candidate test streams through them). Needs mark_missing first.
+  void bin_pieces(int nall, double **x, tagint *tag, double reach)
+  {
+    const Piece *P = pieces.data();
+    const char *miss = missing.data();
+    double lo[3] = {1e300, 1e300, 1e300}, hi[3] = {-1e300, -1e300, -1e300};
+    for (int a = 0; a < nall; a++) {
+      if (P[a].kind == OWN_NONE) continue;
       const double *c = miss[a] ? x[a] : P[a].c;
-      if (!miss[a] && P[a].rad > rmax) rmax = P[a].rad;
       for (int d = 0; d < 3; d++) {
         if (c[d] < lo[d]) lo[d] = c[d];
         if (c[d] > hi[d]) hi[d] = c[d];
       }
     }
-    // cells of half the widest reach; each piece searches the cells that meet the sphere of its
-    // own reach around its centre (26 % fewer instructions than the cube of 5^3 cells around
-    // its cell; finer cells gain nothing more); the centres sorted by cell, contiguous (the
-    // candidate test streams through them)
-    const double width = 0.5 * (2.0 * rmax + reach);
-    int nb[3];
-    double inv[3];
+    const double width = 0.5 * (2.0 * bin_rmax + reach);
     for (int d = 0; d < 3; d++) {
       double ext_d = hi[d] > lo[d] ? hi[d] - lo[d] : 0.0;
-      nb[d] = (int) (ext_d / width);
-      if (nb[d] < 1) nb[d] = 1;
-      if (nb[d] > 1024) nb[d] = 1024;
-      inv[d] = nb[d] / (ext_d > 0.0 ? ext_d * (1.0 + 1.0e-12) : 1.0);
+      cell_nb[d] = (int) (ext_d / width);
+      if (cell_nb[d] < 1) cell_nb[d] = 1;
+      if (cell_nb[d] > 1024) cell_nb[d] = 1024;
+      cell_inv[d] = cell_nb[d] / (ext_d > 0.0 ? ext_d * (1.0 + 1.0e-12) : 1.0);
+      cell_lo[d] = lo[d];
+      cell_w[d] = 1.0 / cell_inv[d];
     }
     auto cell_of = [&](const double *c) {
       int b3[3];
       for (int d = 0; d < 3; d++) {
-        int bb = (int) ((c[d] - lo[d]) * inv[d]);
-        b3[d] = bb < 0 ? 0 : (bb >= nb[d] ? nb[d] - 1 : bb);
+        int bb = (int) ((c[d] - cell_lo[d]) * cell_inv[d]);
+        b3[d] = bb < 0 ? 0 : (bb >= cell_nb[d] ? cell_nb[d] - 1 : bb);
       }
-      return ((size_t) b3[2] * nb[1] + b3[1]) * nb[0] + b3[0];
+      return ((size_t) b3[2] * cell_nb[1] + b3[1]) * cell_nb[0] + b3[0];
     };
-    const size_t ncell = (size_t) nb[0] * nb[1] * nb[2];
+    const size_t ncell = (size_t) cell_nb[0] * cell_nb[1] * cell_nb[2];
     cell_head.assign(ncell + 1, 0);    // CSR start of each cell
     cell_next.assign(nall, -1);        // each atom's cell (-1: not binned)
     for (int a = 0; a < nall; a++) {
@@ -824,138 +850,326 @@ class PairFibreContact : public Pair {
     sorted.resize(nbin);
     stag.resize(nbin);
     soa.resize(4 * (size_t) nbin);
-    {
-      std::vector<int> fill(cell_head.begin(), cell_head.end() - 1);
-      for (int a = 0; a < nall; a++) {
-        if (cell_next[a] < 0) continue;
-        const int m = fill[cell_next[a]]++;
-        sorted[m] = a;
-        stag[m] = tag[a];
-        const double *c = miss[a] ? x[a] : P[a].c;
-        soa[4 * m] = c[0];
-        soa[4 * m + 1] = c[1];
-        soa[4 * m + 2] = c[2];
-        soa[4 * m + 3] = miss[a] ? -1.0 : P[a].rad;    // -1: a bead without its piece
-      }
+    std::vector<int> fill(cell_head.begin(), cell_head.end() - 1);
+    for (int a = 0; a < nall; a++) {
+      if (cell_next[a] < 0) continue;
+      const int m = fill[cell_next[a]]++;
+      sorted[m] = a;
+      stag[m] = tag[a];
+      const double *c = miss[a] ? x[a] : P[a].c;
+      soa[4 * m] = c[0];
+      soa[4 * m + 1] = c[1];
+      soa[4 * m + 2] = c[2];
+      soa[4 * m + 3] = miss[a] ? -1.0 : P[a].rad;    // -1: a bead without its piece
     }
+  }
 
-    const double cw[3] = {1.0 / inv[0], 1.0 / inv[1], 1.0 / inv[2]};
+  // Calls visit(m) for every binned slot m whose cell meets the sphere of radius rs around c
+  // (26 % fewer instructions than the cube of 5^3 cells around c's cell; finer cells gain
+  // nothing more).
+  template <class Visit> void visit_cells(const double *c, double rs, Visit &&visit) const
+  {
+    const double rs2 = rs * rs;
     // the squared distance from coordinate v to cell k's slab along d (0 inside)
     auto gap2 = [&](int d, int k, double v) {
-      const double a = lo[d] + k * cw[d], b = a + cw[d];
+      const double a = cell_lo[d] + k * cell_w[d], b = a + cell_w[d];
       const double g = v < a ? a - v : (v > b ? v - b : 0.0);
       return g * g;
     };
     // the cells along d that meet [v - r, v + r]
     auto range = [&](int d, double v, double r, int &k0, int &k1) {
-      k0 = (int) std::floor((v - r - lo[d]) * inv[d]);
-      k1 = (int) std::floor((v + r - lo[d]) * inv[d]);
+      k0 = (int) std::floor((v - r - cell_lo[d]) * cell_inv[d]);
+      k1 = (int) std::floor((v + r - cell_lo[d]) * cell_inv[d]);
       if (k0 < 0) k0 = 0;
-      if (k1 >= nb[d]) k1 = nb[d] - 1;
+      if (k1 >= cell_nb[d]) k1 = cell_nb[d] - 1;
     };
+    int z0, z1;
+    range(2, c[2], rs, z0, z1);
+    for (int z = z0; z <= z1; z++) {
+      const double gz = gap2(2, z, c[2]);
+      if (gz >= rs2) continue;
+      int y0, y1;
+      range(1, c[1], sqrt(rs2 - gz), y0, y1);
+      for (int y = y0; y <= y1; y++) {
+        const double gy = gz + gap2(1, y, c[1]);
+        if (gy >= rs2) continue;
+        const size_t row = ((size_t) z * cell_nb[1] + y) * cell_nb[0];
+        int x0, x1;
+        range(0, c[0], sqrt(rs2 - gy), x0, x1);
+        if (x1 < x0) continue;
+        for (int m = cell_head[row + x0]; m < cell_head[row + x1 + 1]; m++) visit(m);
+      }
+    }
+  }
+
+  // the bounding spheres of piece a (reach R) and the piece binned in slot q: false when they
+  // prove the piece distance >= R (a marked ghost, q[3] < 0, always passes: it is checked next)
+  bool spheres_meet(const Piece &pa, const double *q, double R) const
+  {
+    if (q[3] < 0.0) return true;
+    const double cx = pa.c[0] - q[0], cy = pa.c[1] - q[1], cz = pa.c[2] - q[2];
+    const double rr = pa.rad + R + q[3];
+    return cx * cx + cy * cy + cz * cz < rr * rr;
+  }
+
+  // a marked ghost j near owned piece i: an error within the bead distance for which the comm
+  // cutoff promises the partner, otherwise it is skipped
+  void check_missing(int i, int j, double **x, tagint *tag) const
+  {
+    const double pr = cut_bead + neighbor->skin;
+    const double bx = x[i][0] - x[j][0], by = x[i][1] - x[j][1], bz = x[i][2] - x[j][2];
+    if (bx * bx + by * by + bz * bz < pr * pr)
+      error->one(FLERR,
+                 "pair fibre/contact: bonded partner of ghost atom {} not present; set "
+                 "comm_modify cutoff >= 3*l_max + d_cut + skin = {:.8g}",
+                 tag[j], pr + l_max);
+  }
+
+  // whether the pair (i, j) of usable pieces is not excluded and its exact piece distance
+  // is below R. The exclusions (the copies must be chain neighbours, i.e. the very same atom
+  // indices): the two halves of one segment, segments sharing a bead, segments one bonded
+  // segment apart.
+  bool listed_within(int i, int j, double R) const
+  {
+    const Piece &pi = pieces[i], &pj = pieces[j];
+    if (is_segment(pi.kind) && is_segment(pj.kind)) {
+      if (pi.lo == pj.lo && pi.hi == pj.hi) return false;
+      if (pi.hi == pj.lo || pj.hi == pi.lo) return false;
+      if (pi.hifwd == pj.lo || pj.hifwd == pi.lo) return false;
+    }
+    const Line &li = lines[i], &lj = lines[j];
+    const double R2 = R * R;
+    if (!lines_within(li, lj, R2)) return false;
+    double s, t;
+    closest_params(li.p0, li.u, lj.p0, lj.u, small_len2, s, t);
+    double del[3];
+    for (int k = 0; k < 3; k++) del[k] = li.p0[k] + s * li.u[k] - lj.p0[k] - t * lj.u[k];
+    return dot3(del, del) < R2;
+  }
+
+  // The full build: for every owned piece, the partners within R0 = d_cut + prune (exact
+  // piece distance): the later owned pieces, and the ghost pieces that takes_ghost gives it.
+  // All pieces' references and the box's are set here (see Pair list).
+  void build_pairs(int nall, double **x, tagint *tag)
+  {
+    const int nlocal = atom->nlocal;
+    const double reach = list_R0;
+    const Piece *P = pieces.data();
+    mark_missing(nall, tag);
+    bin_pieces(nall, x, tag, reach);
+    const char *miss = missing.data();
     inner_start.assign(nlocal + 1, 0);
     inner_j.clear();
     for (int i = 0; i < nlocal; i++) {
       inner_start[i] = (int) inner_j.size();
       const Piece &pi = P[i];
       if (pi.kind == OWN_NONE) continue;
-      const bool segi = is_segment(pi.kind);
-      const double reach_i = pi.rad + reach;
       const tagint ti = tag[i];
       // partners' centres lie within rs of ours (their radius is at most rmax)
-      const double rs = reach_i + rmax, rs2 = rs * rs;
-      int z0, z1;
-      range(2, pi.c[2], rs, z0, z1);
-      for (int z = z0; z <= z1; z++) {
-        const double gz = gap2(2, z, pi.c[2]);
-        if (gz >= rs2) continue;
-        int y0, y1;
-        range(1, pi.c[1], sqrt(rs2 - gz), y0, y1);
-        for (int y = y0; y <= y1; y++) {
-          const double gy = gz + gap2(1, y, pi.c[1]);
-          if (gy >= rs2) continue;
-          const size_t row = ((size_t) z * nb[1] + y) * nb[0];
-          int x0, x1;
-          range(0, pi.c[0], sqrt(rs2 - gy), x0, x1);
-          if (x1 < x0) continue;
-          for (int m = cell_head[row + x0]; m < cell_head[row + x1 + 1]; m++) {
-            const int j = sorted[m];
-            if (j < nlocal && j <= i) continue;    // owned pairs once, from the lower index
-            const double *q = &soa[4 * m];
-            // takes_ghost's tag rule, early (a ghost without its piece goes on to its check)
-            if (j >= nlocal && stag[m] < ti && q[3] >= 0.0) continue;
-            const double cx = pi.c[0] - q[0], cy = pi.c[1] - q[1], cz = pi.c[2] - q[2];
-            const double d2 = cx * cx + cy * cy + cz * cz;
-            if (q[3] >= 0.0) {
-              // the bounding spheres give a lower bound of the distance
-              const double rr = reach_i + q[3];
-              if (d2 >= rr * rr) continue;
-            }
-            const Piece &pj = P[j];
-            if (miss[j]) {
-              // within the bead distance for which the comm cutoff promises the partner
-              double bx2 = x[i][0] - x[j][0], by2 = x[i][1] - x[j][1], bz2 = x[i][2] - x[j][2];
-              if (bx2 * bx2 + by2 * by2 + bz2 * bz2 < promise_sq)
-                error->one(FLERR,
-                           "pair fibre/contact: bonded partner of ghost atom {} not present; set "
-                           "comm_modify cutoff >= 3*l_max + d_cut + skin = {:.8g}",
-                           tag[j], cut_bead + neighbor->skin + l_max);
-              continue;
-            }
-            if (j >= nlocal && !takes_ghost(ti, tag[j], pi.c, pj.c)) continue;
-            // exclusions (the copies must be chain neighbours, i.e. the very same atom
-            // indices): the two halves of one segment, segments sharing a bead, segments one
-            // bonded segment apart
-            if (segi && is_segment(pj.kind)) {
-              if (pi.lo == pj.lo && pi.hi == pj.hi) continue;
-              if (pi.hi == pj.lo || pj.hi == pi.lo) continue;
-              if (pi.hifwd == pj.lo || pj.hifwd == pi.lo) continue;
-            }
-            if (!lines_within(Ln[i], Ln[j], reach_sq)) continue;
-            double s, t;
-            closest_params(Ln[i].p0, Ln[i].u, Ln[j].p0, Ln[j].u, small_len2, s, t);
-            double del[3];
-            for (int k = 0; k < 3; k++) del[k] = Ln[i].p0[k] + s * Ln[i].u[k] - Ln[j].p0[k] - t * Ln[j].u[k];
-            if (dot3(del, del) < reach_sq) inner_j.push_back(j);
-          }
+      visit_cells(pi.c, pi.rad + reach + bin_rmax, [&](int m) {
+        const int j = sorted[m];
+        if (j < nlocal && j <= i) return;    // owned pairs once, from the lower index
+        const double *q = &soa[4 * m];
+        // takes_ghost's tag rule, early (a ghost without its piece goes on to its check)
+        if (j >= nlocal && stag[m] < ti && q[3] >= 0.0) return;
+        if (!spheres_meet(pi, q, reach)) return;
+        if (miss[j]) {
+          check_missing(i, j, x, tag);
+          return;
         }
-      }
+        if (j >= nlocal && !takes_ghost(ti, tag[j], pi.c, P[j].c)) return;
+        if (listed_within(i, j, reach)) inner_j.push_back(j);
+      });
       std::sort(inner_j.begin() + inner_start[i], inner_j.end());
     }
     inner_start[nlocal] = (int) inner_j.size();
-    xref.resize(3 * (size_t) nall);
-    for (int a = 0; a < nall; a++)
-      for (int k = 0; k < 3; k++) xref[3 * a + k] = x[a][k];
     for (int k = 0; k < 6; k++) href[k] = domain->h[k];
-    for (int k = 0; k < 3; k++) lo_ref[k] = domain->boxlo[k];
+    const double I[3][3] = {{1.0, 0.0, 0.0}, {0.0, 1.0, 0.0}, {0.0, 0.0, 1.0}};
+    yref.resize(6 * (size_t) nall);
+    for (int a = 0; a < nall; a++)
+      if (P[a].kind != OWN_NONE && !miss[a]) set_reference(a, x, I);
+    h_events.assign(href, href + 6);
     list_stamp = neighbor->ncalls;
     list_nall = nall;
     inner_valid = true;
     inner_builds++;
   }
 
-  // Could a pair left out of the inner list have come within d_cut since its build?
-  bool inner_stale(int nall, double **x)
+  // y = Hinv (x - boxlo) of both beads of piece a: their pre-images in the box of the last
+  // full build
+  void set_reference(int a, double **x, const double Hinv[3][3])
   {
-    if ((int) xref.size() != 3 * nall) return true;
+    const Piece &pc = pieces[a];
+    const double *lo = domain->boxlo;
+    const int b[2] = {pc.lo, pc.hi};
+    for (int e = 0; e < 2; e++) {
+      const double r[3] = {x[b[e]][0] - lo[0], x[b[e]][1] - lo[1], x[b[e]][2] - lo[2]};
+      for (int k = 0; k < 3; k++)
+        yref[6 * (size_t) a + 3 * e + k] = Hinv[k][0] * r[0] + Hinv[k][1] * r[1] + Hinv[k][2] * r[2];
+    }
+  }
+
+  // The bound on the non-affine motion of every point of piece a since its reference:
+  // x(w) - boxlo - H y(w) = (1-w) delta_lo + w delta_hi, so at most
+  // |1-w| |delta_lo| + |w| |delta_hi|, largest at an end of [wlo, whi] (the larger bead
+  // displacement for an interior piece, up to (1 + 2 ext) times it with end extensions).
+  double piece_motion(int a, double **x, const double H[3][3]) const
+  {
+    const Piece &pc = pieces[a];
+    const double *lo = domain->boxlo;
+    const int b[2] = {pc.lo, pc.hi};
+    double dl[2];
+    for (int e = 0; e < 2; e++) {
+      const double *y = &yref[6 * (size_t) a + 3 * e];
+      double s = 0.0;
+      for (int k = 0; k < 3; k++) {
+        const double d = x[b[e]][k] - lo[k] - (H[k][0] * y[0] + H[k][1] * y[1] + H[k][2] * y[2]);
+        s += d * d;
+      }
+      dl[e] = sqrt(s);
+    }
+    if (!is_segment(pc.kind)) return dl[0];
+    const double w0 = pc.wlo, w1 = pc.wlo + pc.span;
+    const double m0 = fabs(1.0 - w0) * dl[0] + fabs(w0) * dl[1];
+    const double m1 = fabs(1.0 - w1) * dl[0] + fabs(w1) * dl[1];
+    return m0 > m1 ? m0 : m1;
+  }
+
+  // At every compute with a valid list (prune > 0): nothing, a refresh of the pieces that
+  // moved tau since their reference, or a full build (see Pair list for the invariant).
+  void update_pairs(int nall, double **x, tagint *tag)
+  {
+    const int nlocal = atom->nlocal;
+    // the affine strain since every time at which pairs were decided must stay below beta
+    double G[3][3];
+    const size_t nev = h_events.size() / 6;
+    for (size_t e = 0; e < nev; e++) {
+      fibre_affine_map(domain->h, &h_events[6 * e], G);
+      if (fibre_affine_strain(G) >= list_beta) {
+        build_pairs(nall, x, tag);
+        return;
+      }
+    }
+    if (nev > 512) {    // a long run between re-neighbourings under a changing box
+      build_pairs(nall, x, tag);
+      return;
+    }
+    mark_missing(nall, tag);
+    const Piece *P = pieces.data();
+    const char *miss = missing.data();
     double H[3][3];
     fibre_affine_map(domain->h, href, H);
-    const double eps = fibre_affine_strain(H);
-    const double reach = d_cut + prune;
-    if (eps * reach >= prune) return true;
-    // the largest bead displacement allowed for the rest of the margin
-    const double dmax = (prune - eps * reach) / (2.0 * (1.0 + 2.0 * ext));
-    const double dmax_sq = dmax * dmax;
-    const double *lo = domain->boxlo;
-    for (int i = 0; i < nall; i++) {
-      const double p0 = xref[3 * i] - lo_ref[0], p1 = xref[3 * i + 1] - lo_ref[1],
-                   p2 = xref[3 * i + 2] - lo_ref[2];
-      const double d0 = x[i][0] - lo[0] - (H[0][0] * p0 + H[0][1] * p1 + H[0][2] * p2);
-      const double d1 = x[i][1] - lo[1] - (H[1][1] * p1 + H[1][2] * p2);
-      const double d2 = x[i][2] - lo[2] - H[2][2] * p2;
-      if (d0 * d0 + d1 * d1 + d2 * d2 >= dmax_sq) return true;
+    motion.assign(nall, 0.0);
+    fresh_flag.assign(nall, 0);
+    int nfresh = 0, npiece = 0;
+    for (int a = 0; a < nall; a++) {
+      if (P[a].kind == OWN_NONE || miss[a]) continue;
+      npiece++;
+      motion[a] = piece_motion(a, x, H);
+      if (motion[a] >= list_tau) {
+        fresh_flag[a] = 1;
+        nfresh++;
+      }
     }
-    return false;
+    // a refresh costs about the fraction it re-searches of a full build, plus the binning
+    if (2 * nfresh > npiece) {
+      build_pairs(nall, x, tag);
+      return;
+    }
+    pieces_checked += npiece;
+    if (nfresh == 0) return;
+    pieces_refreshed += nfresh;
+
+    double Hinv[3][3];
+    fibre_affine_map(href, domain->h, Hinv);
+    for (int a = 0; a < nall; a++)
+      if (fresh_flag[a]) {
+        set_reference(a, x, Hinv);
+        motion[a] = 0.0;
+      }
+    const double *h = domain->h, *hl = &h_events[6 * (nev - 1)];
+    if (h[0] != hl[0] || h[1] != hl[1] || h[2] != hl[2] || h[3] != hl[3] || h[4] != hl[4] ||
+        h[5] != hl[5])
+      h_events.insert(h_events.end(), h, h + 6);
+
+    const double R0 = list_R0, cq = list_cq, Rmax = list_R0 + list_cq * list_tau;
+    bin_pieces(nall, x, tag, Rmax);
+    const char *fl = fresh_flag.data();
+    const double *mot = motion.data();
+    fresh_pairs.clear();
+    for (int p = 0; p < nall; p++) {
+      if (!fl[p]) continue;
+      const Piece &pp = P[p];
+      const tagint tp = tag[p];
+      if (p < nlocal) {
+        // owned: every owned partner (the pair sits in the row of the lower index; with both
+        // refreshed, only the lower one takes it) and the ghosts that takes_ghost gives it
+        visit_cells(pp.c, pp.rad + Rmax + bin_rmax, [&](int m) {
+          const int j = sorted[m];
+          if (j == p || (j < nlocal && fl[j] && j < p)) return;
+          const double *q = &soa[4 * m];
+          if (j >= nlocal && stag[m] < tp && q[3] >= 0.0) return;
+          const double R = R0 + cq * mot[j];
+          if (!spheres_meet(pp, q, R)) return;
+          if (miss[j]) {
+            check_missing(p, j, x, tag);
+            return;
+          }
+          if (j >= nlocal && !takes_ghost(tp, tag[j], pp.c, P[j].c)) return;
+          if (!listed_within(p, j, R)) return;
+          if (j < p)
+            fresh_pairs.push_back(((uint64_t) j << 32) | (uint32_t) p);
+          else
+            fresh_pairs.push_back(((uint64_t) p << 32) | (uint32_t) j);
+        });
+      } else {
+        // ghost: the owned pieces that are not refreshed themselves and that takes_ghost
+        // gives the pair
+        visit_cells(pp.c, pp.rad + Rmax + bin_rmax, [&](int m) {
+          const int i = sorted[m];
+          if (i >= nlocal || fl[i] || stag[m] > tp) return;
+          const double R = R0 + cq * mot[i];
+          if (!spheres_meet(pp, &soa[4 * m], R)) return;
+          if (!takes_ghost(tag[i], tp, P[i].c, pp.c)) return;
+          if (!listed_within(i, p, R)) return;
+          fresh_pairs.push_back(((uint64_t) i << 32) | (uint32_t) p);
+        });
+      }
+    }
+    merge_fresh(nlocal);
+  }
+
+  // The new list: every kept pair (neither piece refreshed) and the fresh ones, each row
+  // merged in index order, so that the force sums do not depend on when a pair was listed.
+  void merge_fresh(int nlocal)
+  {
+    std::sort(fresh_pairs.begin(), fresh_pairs.end());
+    const char *fl = fresh_flag.data();
+    new_start.assign(nlocal + 1, 0);
+    new_j.clear();
+    new_j.reserve(inner_j.size() + fresh_pairs.size());
+    size_t f = 0;
+    const size_t nf = fresh_pairs.size();
+    for (int i = 0; i < nlocal; i++) {
+      new_start[i] = (int) new_j.size();
+      int k = fl[i] ? inner_start[i + 1] : inner_start[i];
+      const int kend = inner_start[i + 1];
+      while (true) {
+        while (k < kend && fl[inner_j[k]]) k++;
+        const bool more_f = f < nf && (int) (fresh_pairs[f] >> 32) == i;
+        if (k >= kend && !more_f) break;
+        const int jf = more_f ? (int) (uint32_t) fresh_pairs[f] : -1;
+        if (k < kend && (!more_f || inner_j[k] < jf)) {
+          new_j.push_back(inner_j[k++]);
+        } else {
+          new_j.push_back(jf);
+          f++;
+        }
+      }
+    }
+    new_start[nlocal] = (int) new_j.size();
+    inner_start.swap(new_start);
+    inner_j.swap(new_j);
   }
 
   void check_length(int a, tagint *tag)

@@ -1445,3 +1445,112 @@ def test_prune_keyword_errors(tmp_path, plugin_so):
     sysm = dense_system(np.random.default_rng(3), nfib=5)
     with pytest.raises(Exception, match="prune must be >= 0"):
         Lmp(tmp_path, sysm, plugin_so, pair=pair_args(d_cut=2 * D, extra="prune -1"), d_cut=2 * D)
+
+
+# ---------------------------------------------------------------------------------------------
+# 7. the per-piece refresh of the pair list: only the pieces that moved are re-searched
+
+
+def _list_counters(L):
+    """[5] full list builds, [6] pieces re-searched, [7] pieces checked on the steps without a full build."""
+    from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR
+
+    return [L.extract_compute("cp", LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR)[k] for k in (4, 5, 6)]
+
+
+def _forces_by_step(directory):
+    return [np.loadtxt(p, skiprows=9) for p in sorted(Path(directory).glob("f.*.dump"), key=lambda p: int(p.name.split(".")[1]))]
+
+
+def test_refresh_covers_the_partners_earlier_motion(tmp_path, plugin_so):
+    """The worst case of a partial refresh, prescribed with fix move (forces do not move the
+    beads): fibre Q first moves 0.95 tau away from fibre P (too little to be re-searched,
+    tau = 3 M / 8 the style's threshold on a piece's motion bound), then P jumps 1.2 tau towards
+    Q and is re-searched with the pair just beyond R0 = d_cut + M; one step later Q swings back
+    1.9 tau (its bound still 0.95 tau) and P moves 0.99 tau more (bound < tau): the pair is
+    closer than d_cut although neither piece was re-searched since. The forces are right only
+    if P's re-search listed Q out to R0 + (1 + beta)/(1 - beta) m_Q, the term for Q's motion
+    before it. Forces at every step against the exact list (prune 0), bit for bit; the pruned
+    run built its list once and refreshed it."""
+    M, dc = 0.5 * D, 2.5 * D
+    R0 = dc + M
+    tau = 3.0 * M / 8.0
+    box = Box(1.6, 1.6, 1.6)
+    c = np.array([0.8, 0.8, 0.8])
+    zP = R0 + 0.27 * tau  # so that the gap is R0 + 0.02 tau at P's re-search, d_cut - 0.2 tau after
+    k = (np.arange(7) - 3 + 0.5) * L_SEG  # the crossing at the middle of an interior segment
+    P = c + np.outer(k, [1, 0, 0]) + [0, 0, zP]
+    Q = c + np.outer(k, [0, 1, 0])
+    fillers = [c + [x, y, 0.0] + np.outer(k, [1, 1, 0]) / np.sqrt(2) for x, y in ((-0.3, 0.3), (0.3, -0.3), (0.3, 0.3))]
+    sysm = chains([P, Q, *fillers], box)
+    moves = [
+        "group pfib molecule 1", "group qfib molecule 2",
+        f"variable dzp equal (step>=4)*{_g(-1.2 * tau)}+(step>=6)*{_g(-0.99 * tau)}",
+        f"variable dzq equal (step>=2)*{_g(-0.95 * tau)}+(step>=6)*{_g(1.9 * tau)}",
+        "fix mp pfib move variable NULL NULL v_dzp NULL NULL NULL",
+        "fix mq qfib move variable NULL NULL v_dzq NULL NULL NULL",
+        "timestep 1e-5", "thermo 0",
+    ]
+    out = {}
+    for m in (0.0, M):
+        d = tmp_path / f"m{m:g}"
+        d.mkdir()
+        lm = Lmp(tmp_path, sysm, plugin_so, pair=pair_args(d_cut=dc, extra=f"prune {_g(m)}"), d_cut=dc, name=f"m{m:g}",
+                 dynamics=moves + [f"dump fd all custom 1 {d}/f.*.dump id fx fy fz", "dump_modify fd sort id format float %.17g"])
+        lm.L.command("run 8 post no")
+        out[m] = _forces_by_step(d), _list_counters(lm.L), lm.energy()[1][0]
+        lm.close()
+    (f_full, _, n_full), (f_pruned, (builds, refreshed, checked), n_pruned) = out[0.0], out[M]
+    assert len(f_full) == len(f_pruned) == 9
+    contact = [bool(np.abs(f[:, 1:]).max() > 0) for f in f_full]
+    assert contact == [False] * 6 + [True] * 3  # the pair enters d_cut at step 6
+    for step, (a, b) in enumerate(zip(f_full, f_pruned)):
+        assert np.array_equal(a, b), (step, np.abs(a - b).max())
+    assert n_full == n_pruned == 1
+    # re-searched: Q's end pieces at step 2 (bound (1 + 2 ext) 0.95 tau), P's six at step 4,
+    # the end pieces of both at step 6; the crossing pieces once (P's) and never (Q's)
+    assert builds == 1 and refreshed == 12 and checked > 0 and checked % 8 == 0
+
+
+def _pulled_cell(rng):
+    """A dense tilted cell in which four fibres are pulled through the others (z), fast
+    enough to be re-searched every few steps while the rest drift slowly."""
+    sysm = dense_system(rng, nfib=45, maxbeads=7)
+    starts = np.cumsum([0] + [int((sysm.mol == f).sum()) for f in range(1, sysm.mol.max() + 1)])
+    long = [f for f in range(1, sysm.mol.max() + 1) if (sysm.mol == f).sum() >= 5][:4]
+    ids = [t + 1 for f in long for t in range(starts[f - 1], starts[f])]
+    return sysm, ids
+
+
+def test_refresh_with_fast_fibres_through_a_sheared_cell(tmp_path, plugin_so):
+    """The hard case for the refresh: four fibres pulled (30 mN per bead, ~1.6 um per step)
+    through a dense sheared cell (bonds, bending, friction, a box flip), so that pieces
+    re-searched at every few steps meet pieces that were not. The trajectory must be the one
+    of the exact list (prune 0) bit for bit, with partial refreshes doing most of the work:
+    fewer full builds than refreshes, and a small fraction re-searched."""
+    rng = np.random.default_rng(31)
+    sysm, fast = _pulled_cell(rng)
+    dc, M = 2.5 * D, 0.5 * D
+    steps = 300
+    dyn = ["fix df all deform 1 xy erate 150 remap x flip yes", "timestep 1e-5",
+           f"fix bd all brownian 1.0 99 rng none gamma_t {_g(ZETA)}", "thermo 0",
+           f"group fast id {' '.join(map(str, fast))}", "fix pull fast addforce 0 0 3e4"]
+    out = {}
+    for m in (0.0, M):
+        lm = Lmp(tmp_path, sysm, plugin_so, pair=pair_args(A=500.0, d_cut=dc, mu=0.3, extra=f"zeta {_g(ZETA)} prune {_g(m)}"),
+                 d_cut=dc, bonds="harmonic", angles=True, dynamics=dyn, name=f"pull{m:g}", skin=0.04)
+        z0 = lm.positions()[np.array(fast) - 1, 2]
+        lm.L.command(f"run {steps} post no")
+        X = lm.positions()
+        out[m] = dict(X=X, counters=_list_counters(lm.L), tilt=current_box(lm.L)[0].xy,
+                      pulled=np.abs(np.unwrap(X[np.array(fast) - 1, 2] - z0, period=0.75)).min())
+        lm.close()
+    full, pruned = out[0.0], out[M]
+    assert full["tilt"] < 0.25  # the box flipped
+    assert full["pulled"] > 10 * D, full["pulled"]  # each pulled fibre went through the others
+    assert np.array_equal(full["X"], pruned["X"]), np.abs(full["X"] - pruned["X"]).max()
+    builds, refreshed, checked = pruned["counters"]
+    nsteps_kept = steps + 1 - builds
+    assert refreshed > 0 and builds < nsteps_kept, pruned["counters"]
+    assert refreshed / checked < 0.25, pruned["counters"]
+    print(f"{builds:.0f} full builds in {steps} steps, {refreshed / checked:.1%} of the pieces re-searched per other step")
