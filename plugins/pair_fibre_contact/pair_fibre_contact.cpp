@@ -39,17 +39,25 @@
 // each owned piece with the later owned pieces, and with the ghost pieces of a higher owner
 // tag (exactly one of a pair and its periodic twin, whichever rank holds the twin and whenever
 // it builds; the image of a piece's own owner: the one whose centre is above, z then y then
-// x), keeping the pairs whose exact piece distance is below d_cut + M (prune M; M = 0 rebuilds the list at every step). It needs no LAMMPS neighbour
-// list, whose bead-pair cutoff 2 l_max + d_cut + skin holds ~40x more piece pairs than
-// interact. The list is rebuilt when LAMMPS re-neighbours (atom indices change) and whenever
-// the motion since its build could have closed the margin M. The motion is split into the
-// affine map of the box, H = h h_ref^-1 (which shrinks no distance r by more than |H - I| r),
-// and each bead's displacement from its affinely mapped reference position, delta; a point
-// of a piece (weights |1-w| + |w| <= 1 + 2 ext) moves by at most (1 + 2 ext) delta_max. The
-// list is rebuilt when 2 (1 + 2 ext) delta_max + |H - I|_F (d_cut + M) >= M, so a uniform
-// shear does not trigger it. Each rank decides for its own pairs; no communication is needed.
-// The partners of each piece are sorted by index, so that the force sums do not depend on
-// when the list was built.
+// x), keeping the pairs whose exact piece distance is below R0 = d_cut + M (prune M; M = 0
+// rebuilds the list at every step). It needs no LAMMPS neighbour list, whose bead-pair cutoff
+// 2 l_max + d_cut + skin holds ~40x more piece pairs than interact. The list is built whole
+// when LAMMPS re-neighbours (atom indices change), at set-up, when the box strain
+// |h h_T^-1 - I|_F since any time T at which pairs were decided reaches beta = M/(4 R0), and
+// when more than half of the pieces need a re-search. Otherwise each piece (owned or ghost)
+// keeps its own reference, the pre-images y = H^-1 (x - boxlo) of its two beads under the box
+// map H = h h_0^-1 of the last full build, and is re-searched alone when the bound m_p on the
+// non-affine motion of its points since then, max over w in {wlo, whi} of
+// |1-w| |delta_lo| + |w| |delta_hi| with delta = x - boxlo - H y, reaches tau = 3M/8: its pairs
+// are dropped and found anew with the current positions, a partner q listed within
+// R0 + (1+beta)/(1-beta) m_q (m_q: q's own bound at that moment). Invariant: a non-excluded
+// pair that is not listed stays at distance >= d_cut until it is next decided. Proof (README,
+// Pair list): with G = h_t h_T^-1 (|G - I| < beta) and p re-searched at T, the separation of
+// any two points moves as r(t) = G r(T) + G Delta_q(T) + Delta_p(t) - Delta_q(t), so
+// |r(t)| > (1-beta) |r(T)| - (1+beta) m_q(T) - 2 tau >= (1-beta) R0 - 2 tau = d_cut. Each rank
+// decides for its own pairs; no communication is needed. The partners of each piece stay
+// sorted by index (merged, not appended), so that the force sums do not depend on when the
+// list was built.
 
 #include "atom.h"
 #include "comm.h"

@@ -1191,7 +1191,8 @@ def mpi_cell(rng, npairs=16, nsingle=6):
     return chains(fibres, box, broken=broken)
 
 
-MPI_INPUT = """
+# the set-up shared by the MPI inputs
+MPI_HEAD = """
 units lj
 atom_style molecular
 atom_modify map array
@@ -1204,6 +1205,9 @@ read_data {data} fix segflags NULL Seg
 plugin load {so}
 pair_style fibre/contact {pair}
 pair_coeff * *
+"""
+
+MPI_INPUT = MPI_HEAD + """
 bond_style zero
 bond_coeff *
 neighbor {skin} bin
@@ -1554,3 +1558,66 @@ def test_refresh_with_fast_fibres_through_a_sheared_cell(tmp_path, plugin_so):
     assert refreshed > 0 and builds < nsteps_kept, pruned["counters"]
     assert refreshed / checked < 0.25, pruned["counters"]
     print(f"{builds:.0f} full builds in {steps} steps, {refreshed / checked:.1%} of the pieces re-searched per other step")
+
+
+REFRESH_MPI_INPUT = MPI_HEAD + """
+bond_style harmonic
+bond_coeff 1 {kb} {l}
+angle_style cosine
+angle_coeff 1 {kbend}
+neighbor {skin} bin
+neigh_modify every 1 delay 0 check yes
+compute cp all pair fibre/contact
+thermo_style custom step c_cp[5] c_cp[6] c_cp[7]
+thermo_modify norm no format float %.17g
+thermo {nsteps}
+fix df all deform 1 xy erate 150 remap x flip yes
+timestep 1e-5
+fix bd all brownian 1.0 777 rng none gamma_t {zeta}
+group fast id {fast}
+fix pull fast addforce 0 0 3e4
+run {nsteps} post no
+write_dump all custom {out}/dyn.dump id x y z fx fy fz modify sort id format float %.17g
+"""
+
+
+def test_refresh_on_two_ranks_matches_serial(tmp_path, plugin_so):
+    """The refresh with the fast fibres of the sheared cell on one and two ranks (each rank
+    refreshes its own pairs, ghost pieces with their own references, at its own times):
+    serial with the refresh is the exact list (prune 0) bit for bit, and two ranks give the
+    serial trajectory through the box flip."""
+    mpirun = Path(sys.executable).parent / "mpirun"
+    lmp = Path(sys.executable).parent / "lmp"
+    if not (mpirun.exists() and lmp.exists()):
+        pytest.skip("no mpirun/lmp next to the Python executable")
+    sysm, fast = _pulled_cell(np.random.default_rng(31))
+    data = tmp_path / "cell.data"
+    write_data(data, sysm, angles=True)
+    dc, skin, M, steps = 2.5 * D, 0.04, 0.5 * D, 300
+    runs = {}
+    for np_, m in ((1, 0.0), (1, M), (2, M)):
+        out = tmp_path / f"np{np_}_m{m:g}"
+        out.mkdir()
+        text = REFRESH_MPI_INPUT.format(comm=_g(comm_cutoff(dc, skin) * 1.0001), data=data, so=plugin_so,
+                                        pair=pair_args(A=500.0, mu=0.3, d_cut=dc, extra=f"zeta {_g(ZETA)} prune {_g(m)}"),
+                                        kb=_g(K_BOND), l=_g(L_SEG), kbend=_g(K_BEND), skin=_g(skin), nsteps=steps,
+                                        zeta=_g(ZETA), fast=" ".join(map(str, fast)), out=out)
+        (out / "in.lmp").write_text(text)
+        proc = subprocess.run([str(mpirun), "-np", str(np_), str(lmp), "-in", "in.lmp", "-log", "log.lammps", "-nocite"],
+                              cwd=out, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+        log = (out / "log.lammps").read_text().splitlines()
+        head = next(k for k, l in enumerate(log) if l.split()[:2] == ["Step", "c_cp[5]"])
+        counters = [float(v) for v in log[head + 2].split()[1:]]
+        dyn, tilt = read_dump(out / "dyn.dump", box=True)
+        assert tilt < 0.25  # the box flipped
+        runs[np_, m] = dyn, counters
+    (exact, _), (serial, c1), (two, c2) = runs[1, 0.0], runs[1, M], runs[2, M]
+    assert np.array_equal(serial[:, :4], exact[:, :4]), np.abs(serial[:, 1:4] - exact[:, 1:4]).max()
+    assert np.array_equal(two[:, 0], serial[:, 0])
+    err = np.abs(two[:, 1:4] - serial[:, 1:4]).max()
+    assert err <= 1e-12, err
+    # both ranks refreshed partially (the counters are summed over the ranks)
+    assert c1[1] > 0 and c2[1] > 0 and c2[0] < 2 * (steps + 1), (c1, c2)
+    print(f"serial: {c1[0]:.0f} builds, {c1[1] / c1[2]:.1%} re-searched; two ranks: {c2[0]:.0f} builds (both ranks), "
+          f"{c2[1] / c2[2]:.1%} re-searched; positions differ by {err:.1e}")
