@@ -993,7 +993,9 @@ class PairFibreContact : public Pair {
     inner_start[nlocal] = (int) inner_j.size();
     for (int k = 0; k < 6; k++) href[k] = domain->h[k];
     const double I[3][3] = {{1.0, 0.0, 0.0}, {0.0, 1.0, 0.0}, {0.0, 0.0, 1.0}};
-    yref.resize(6 * (size_t) nall);
+    // a marked ghost has no reference: far away, so that it is re-searched as soon as it
+    // becomes usable
+    yref.assign(6 * (size_t) nall, 1.0e150);
     for (int a = 0; a < nall; a++)
       if (P[a].kind != OWN_NONE && !miss[a]) set_reference(a, x, I);
     h_events.assign(href, href + 6);
