@@ -124,7 +124,7 @@ class FixFibreImplicit : public Fix {
   {
     if (narg < 6 || strcmp(arg[4], "bend") != 0)
       error->all(FLERR, "Illegal fix fibre/implicit command: fix ID all fibre/implicit zeta bend K "
-                        "[tol T] [maxiter N]");
+                        "[tol T] [maxiter N] [precondition sgs|jacobi] [reneighbor shear|lammps]");
     zeta = utils::numeric(FLERR, arg[3], false, lmp);
     kbend = utils::numeric(FLERR, arg[5], false, lmp);
     if (zeta <= 0.0) error->all(FLERR, "fix fibre/implicit: zeta must be > 0");
@@ -137,6 +137,13 @@ class FixFibreImplicit : public Fix {
       } else if (strcmp(arg[iarg], "maxiter") == 0) {
         maxiter = utils::inumeric(FLERR, arg[iarg + 1], false, lmp);
         if (maxiter < 1) error->all(FLERR, "fix fibre/implicit: maxiter must be >= 1");
+      } else if (strcmp(arg[iarg], "precondition") == 0) {
+        if (strcmp(arg[iarg + 1], "sgs") == 0)
+          sweep = true;
+        else if (strcmp(arg[iarg + 1], "jacobi") == 0)
+          sweep = false;
+        else
+          error->all(FLERR, "fix fibre/implicit: precondition must be sgs or jacobi");
       } else if (strcmp(arg[iarg], "reneighbor") == 0) {
         if (strcmp(arg[iarg + 1], "shear") == 0)
           shear_check = true;
@@ -145,7 +152,8 @@ class FixFibreImplicit : public Fix {
         else
           error->all(FLERR, "fix fibre/implicit: reneighbor must be shear or lammps");
       } else
-        error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, maxiter or reneighbor", arg[iarg]);
+        error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, maxiter, precondition or reneighbor",
+                   arg[iarg]);
     }
     time_integrate = 1;
     vector_flag = 1;
@@ -358,10 +366,22 @@ class FixFibreImplicit : public Fix {
   int maxiter = 500;
   double *bond_k = nullptr, *bond_r0 = nullptr;
   FibreContactJacobian *jac = nullptr;
-  std::vector<double> sol, r, z, p, q, diag, band, ywork;
+  std::vector<double> sol, r, z, p, q, diag, band, ywork, wwork;
   static constexpr int BAND = 8, BW1 = BAND + 1;    // lower bandwidth of a chain's 3n rows
   std::vector<int> chain_atoms, chain_start;    // owned atoms by chain (CSR)
   std::vector<int> chain_pos, chain_of;         // position of each owned atom in chain_atoms (-1: none); chain of each position
+  std::vector<int> loose;                       // owned atoms in no chain (outside the group)
+  // the symmetric block Gauss-Seidel sweep over the chains (precondition sgs): the couplings
+  // A_QP = h_up h_lo^T between chains P < Q of this rank by contacts, h = sqrt(dt k) c_m n on up to
+  // two slots of each side (a contact with more slots on a side, where a chain is cut, takes
+  // several records); sorted by P (CSR cpl_start), as both sweeps read them
+  struct Coupling {
+    int lo[2], up[2];      // 3 x chain-order position of the slots of P and of Q (3 natoms: the zero spare)
+    double hl[6], hu[6];
+  };
+  bool sweep = true;
+  std::vector<Coupling> couplings;
+  std::vector<int> cpl_start;
   std::vector<tagint> prev_tag;    // the last step's displacement by atom ID (warm start)
   std::vector<double> prev_sol;
   double prev_dt = 0.0;
@@ -370,7 +390,7 @@ class FixFibreImplicit : public Fix {
   std::vector<BondLink> bonds;
   std::vector<JointLink> joints;
   std::vector<int> ca;               // contact links, packed: 4 atoms each
-  std::vector<double> cg, ck;        // 12 weights c_m n each, stiffness each
+  std::vector<double> cg;            // 12 weights sqrt(k) c_m n each
   double last_iter = 0.0, max_iter_seen = 0.0, last_res = 0.0;
   bigint iter_sum = 0, nsolve = 0;
   // shear-aware re-neighbouring
@@ -479,8 +499,8 @@ class FixFibreImplicit : public Fix {
       double db[3] = {vk[0] - vj[0], vk[1] - vj[1], vk[2] - vj[2]};
       joint_response(jl, da, db, y);
     }
-    // contacts, from the packed copy (see pack_contacts): y_a += k (sum_b g_b . v_b) g_a
-    const size_t nc = ck.size();
+    // contacts, from the packed copy (see pack_contacts): y_a += (sum_b g_b . v_b) g_a
+    const size_t nc = ca.size() / 4;
     for (size_t l = 0; l < nc; l++) {
       const int *a = &ca[4 * l];
       const double *g = &cg[12 * l];
@@ -489,7 +509,6 @@ class FixFibreImplicit : public Fix {
         const double *va = &v[3 * a[m]];
         s += g[3 * m] * va[0] + g[3 * m + 1] * va[1] + g[3 * m + 2] * va[2];
       }
-      s *= ck[l];
       for (int m = 0; m < 4; m++) {
         double *ya = &y[3 * a[m]];
         ya[0] += s * g[3 * m];
@@ -501,25 +520,23 @@ class FixFibreImplicit : public Fix {
 
   // The contact links in a flat, branch-free form for the iteration: per link four atom
   // indices (an unused slot points at the spare zero entry `nall` of every vector, with weight
-  // 0), g_m = c_m n, and k.
+  // 0) and g_m = sqrt(k) c_m n (k >= 0), so that the link's J is sum g_a g_b^T.
   void pack_contacts(int nall)
   {
     ca.clear();
     cg.clear();
-    ck.clear();
     if (!jac) return;
     const size_t n = jac->links.size();
     ca.resize(4 * n);
     cg.resize(12 * n);
-    ck.resize(n);
     for (size_t l = 0; l < n; l++) {
       const FibreContactLink &lk = jac->links[l];
+      const double root = sqrt(lk.k > 0.0 ? lk.k : 0.0);
       for (int m = 0; m < 4; m++) {
         const bool used = lk.a[m] >= 0;
         ca[4 * l + m] = used ? lk.a[m] : nall;
-        for (int k = 0; k < 3; k++) cg[12 * l + 3 * m + k] = used ? lk.c[m] * lk.n[k] : 0.0;
+        for (int k = 0; k < 3; k++) cg[12 * l + 3 * m + k] = used ? root * lk.c[m] * lk.n[k] : 0.0;
       }
-      ck[l] = lk.k;
     }
   }
 
@@ -625,33 +642,28 @@ class FixFibreImplicit : public Fix {
     comm->forward_comm(this, 3);
   }
 
-  double dot_local(const double *a, const double *b) const
+  double sum_all(double s) const
   {
-    double s = 0.0, all = 0.0;
-    const int n3 = 3 * atom->nlocal;
-    for (int i = 0; i < n3; i++) s += a[i] * b[i];
+    double all = 0.0;
     MPI_Allreduce(&s, &all, 1, MPI_DOUBLE, MPI_SUM, world);
     return all;
   }
 
-  // out = P^-1 in: the banded Cholesky solve of each chain (factors from factor_chains), in
-  // chain order; atoms outside the group (no chain) stay put. ywork holds BAND zeros ahead of
-  // the chain-ordered unknowns, so that every row reads BAND entries back (the factor is zero
-  // beyond its chain's start).
-  void precondition(const double *in, double *out)
+  double dot_local(const double *a, const double *b) const
   {
-    const int nlocal = atom->nlocal;
-    double *y = ywork.data() + BAND;
-    const size_t natoms = chain_atoms.size();
-    for (size_t m = 0; m < natoms; m++) {
-      const double *src = &in[3 * chain_atoms[m]];
-      y[3 * m] = src[0];
-      y[3 * m + 1] = src[1];
-      y[3 * m + 2] = src[2];
-    }
-    const int nrow = 3 * (int) natoms;
+    double s = 0.0;
+    const int n3 = 3 * atom->nlocal;
+    for (int i = 0; i < n3; i++) s += a[i] * b[i];
+    return sum_all(s);
+  }
+
+  // y = L^-T L^-1 y on rows r0..r1 (one chain, or all chains at once: the factor is zero across
+  // chain starts). Reads and writes up to BAND rows before r0 (with zero weights): ywork holds
+  // BAND zeros ahead of the chain-ordered unknowns.
+  void chain_solve(double *y, int r0, int r1) const
+  {
     // forward: L y = in (row r holds L_{r,r-o} at o = 1..BAND and 1/L_rr at o = 0)
-    for (int r = 0; r < nrow; r++) {
+    for (int r = r0; r < r1; r++) {
       const double *Lr = &band[(size_t) BW1 * r];
       // the nearest (newest) unknown last: the rest of the sum does not wait for it
       double s = y[r];
@@ -659,11 +671,73 @@ class FixFibreImplicit : public Fix {
       y[r] = s * Lr[0];
     }
     // backward: L^T x = y, by columns of L^T (= the rows of L, contiguous)
-    for (int r = nrow - 1; r >= 0; r--) {
+    for (int r = r1 - 1; r >= r0; r--) {
       const double *Lr = &band[(size_t) BW1 * r];
       const double xr = y[r] * Lr[0];
       y[r] = xr;
       for (int o = 1; o <= BAND; o++) y[r - o] -= Lr[o] * xr;
+    }
+  }
+
+  // out = P^-1 in, in chain order; atoms outside the group (no chain) stay put.
+  // jacobi: the chains' own solves, P = D (the chains' banded blocks).
+  // sgs: the symmetric block Gauss-Seidel sweep with the chains as blocks, P = (D + L) D^-1 (D + L^T),
+  // L the contacts between chains of this rank below the diagonal: a forward sweep
+  // y_c = D_c^-1 (in_c - sum_{c' < c} A_cc' y_c'), then a backward one
+  // x_c = D_c^-1 (in_c - sum_{c' < c} A_cc' y_c' - sum_{c' > c} A_cc' x_c'). P is symmetric positive
+  // definite for any SPD D, as CG requires; what it leaves out (contacts to other ranks' atoms,
+  // a chain's contacts with itself beyond its band) is left to the iteration, as in jacobi.
+  void precondition(const double *in, double *out)
+  {
+    double *y = ywork.data() + BAND;
+    const size_t natoms = chain_atoms.size();
+    const int nrow = 3 * (int) natoms;
+    double *w = sweep ? wwork.data() : y;
+    for (size_t m = 0; m < natoms; m++) {
+      const double *src = &in[3 * chain_atoms[m]];
+      w[3 * m] = src[0];
+      w[3 * m + 1] = src[1];
+      w[3 * m + 2] = src[2];
+    }
+    if (!sweep) chain_solve(y, 0, nrow);
+    else {
+      // w: the right-hand side of each chain less the couplings to the chains solved so far
+      const int nchain = (int) chain_start.size() - 1;
+      auto solve_chain = [&](int c) {
+        const int r0 = 3 * chain_start[c], r1 = 3 * chain_start[c + 1];
+        std::copy(w + r0, w + r1, y + r0);
+        chain_solve(y, r0, r1);
+      };
+      // w_Q -= A_QP y_P after chain P's forward solve; w_P -= A_PQ x_Q before its backward one
+      // (the chains above it are final then)
+      for (int c = 0; c < nchain; c++) {
+        solve_chain(c);
+        for (int l = cpl_start[c]; l < cpl_start[c + 1]; l++) {
+          const Coupling &cp = couplings[l];
+          const double *y0 = &y[cp.lo[0]], *y1 = &y[cp.lo[1]];
+          const double s = cp.hl[0] * y0[0] + cp.hl[1] * y0[1] + cp.hl[2] * y0[2] + cp.hl[3] * y1[0] +
+              cp.hl[4] * y1[1] + cp.hl[5] * y1[2];
+          double *w0 = &w[cp.up[0]], *w1 = &w[cp.up[1]];
+          for (int k = 0; k < 3; k++) {
+            w0[k] -= s * cp.hu[k];
+            w1[k] -= s * cp.hu[3 + k];
+          }
+        }
+      }
+      for (int c = nchain - 1; c >= 0; c--) {
+        for (int l = cpl_start[c]; l < cpl_start[c + 1]; l++) {
+          const Coupling &cp = couplings[l];
+          const double *x0 = &y[cp.up[0]], *x1 = &y[cp.up[1]];
+          const double s = cp.hu[0] * x0[0] + cp.hu[1] * x0[1] + cp.hu[2] * x0[2] + cp.hu[3] * x1[0] +
+              cp.hu[4] * x1[1] + cp.hu[5] * x1[2];
+          double *w0 = &w[cp.lo[0]], *w1 = &w[cp.lo[1]];
+          for (int k = 0; k < 3; k++) {
+            w0[k] -= s * cp.hl[k];
+            w1[k] -= s * cp.hl[3 + k];
+          }
+        }
+        solve_chain(c);
+      }
     }
     for (size_t m = 0; m < natoms; m++) {
       double *dst = &out[3 * chain_atoms[m]];
@@ -671,8 +745,7 @@ class FixFibreImplicit : public Fix {
       dst[1] = y[3 * m + 1];
       dst[2] = y[3 * m + 2];
     }
-    for (int i = 0; i < nlocal; i++)
-      if (chain_pos[i] < 0) out[3 * i] = out[3 * i + 1] = out[3 * i + 2] = 0.0;
+    for (int i : loose) out[3 * i] = out[3 * i + 1] = out[3 * i + 2] = 0.0;
   }
 
   static void mat3mul(const double *a, const double *b, double *out)
@@ -722,6 +795,9 @@ class FixFibreImplicit : public Fix {
       }
     }
     chain_start.push_back((int) chain_atoms.size());
+    loose.clear();
+    for (int i = 0; i < nlocal; i++)
+      if (chain_pos[i] < 0) loose.push_back(i);
     chain_of.assign(chain_atoms.size(), 0);
     for (size_t c = 0; c + 1 < chain_start.size(); c++)
       for (int m = chain_start[c]; m < chain_start[c + 1]; m++) chain_of[m] = (int) c;
@@ -777,6 +853,7 @@ class FixFibreImplicit : public Fix {
       for (int k = 0; k < 9; k++) B[k] *= kbend;
       add_block(chain_pos[i], chain_pos[k], B);
     }
+    contact_couplings(owned, add_block);
     // banded Cholesky in place, chain by chain (SPD: zeta > 0 and every term is PSD)
     for (size_t c = 0; c + 1 < chain_start.size(); c++) {
       const int r0 = 3 * chain_start[c], r1 = 3 * chain_start[c + 1];
@@ -797,8 +874,80 @@ class FixFibreImplicit : public Fix {
     }
   }
 
-  // q = (zeta I + dt J) v for owned atoms (v must be current on ghosts)
-  void apply_A(double *v, double *out)
+  // The contacts' share of the preconditioner: a contact's couplings between beads of one chain
+  // up to two apart go into the chain's band (with sgs and jacobi alike; a contact between
+  // pieces of one fibre, or the two beads of one piece, couple there); those between chains of
+  // this rank become the sweep's records (sgs). `owned` maps a slot to its owned atom (-1: none
+  // here), add_block(mr, mc, B) adds dt B to the band.
+  template <class Owned, class AddBlock> void contact_couplings(Owned owned, AddBlock add_block)
+  {
+    couplings.clear();
+    const int nchain = (int) chain_start.size() - 1;
+    const int spare = (int) chain_atoms.size();
+    if (jac)
+      for (const FibreContactLink &lk : jac->links) {
+        int pos[4], ch[4];
+        for (int m = 0; m < 4; m++) {
+          const int o = lk.a[m] >= 0 ? owned(lk.a[m]) : -1;
+          pos[m] = o >= 0 ? chain_pos[o] : -1;
+          ch[m] = pos[m] >= 0 ? chain_of[pos[m]] : -1;
+        }
+        for (int m = 0; m < 4; m++)
+          for (int n = m + 1; n < 4; n++) {
+            if (ch[m] < 0 || ch[m] != ch[n] || pos[m] == pos[n] || std::abs(pos[m] - pos[n]) > 2) continue;
+            double B[9];
+            for (int a = 0; a < 3; a++)
+              for (int b = 0; b < 3; b++) B[3 * a + b] = lk.k * lk.c[m] * lk.c[n] * lk.n[a] * lk.n[b];
+            add_block(pos[m], pos[n], B);
+          }
+        if (!sweep) continue;
+        // the records of each pair of distinct chains P < Q among the slots (one for two pieces
+        // of two chains)
+        const double root = sqrt(update->dt * (lk.k > 0.0 ? lk.k : 0.0));
+        for (int m = 0; m < 4; m++)
+          for (int n = 0; n < 4; n++) {
+            if (ch[m] < 0 || ch[n] <= ch[m]) continue;
+            // each pair (P, Q) once: at its first slot of P and first slot of Q
+            bool first = true;
+            for (int e = 0; e < m && first; e++) first = ch[e] != ch[m];
+            for (int e = 0; e < n && first; e++) first = ch[e] != ch[n];
+            if (!first) continue;
+            int ls[4], us[4], nl = 0, nu = 0;
+            for (int e = 0; e < 4; e++) {
+              if (ch[e] == ch[m]) ls[nl++] = e;
+              if (ch[e] == ch[n]) us[nu++] = e;
+            }
+            for (int l0 = 0; l0 < nl; l0 += 2)
+              for (int u0 = 0; u0 < nu; u0 += 2) {
+                Coupling cp;
+                for (int t = 0; t < 2; t++) {
+                  const bool hl = l0 + t < nl, hu = u0 + t < nu;
+                  const int el = hl ? ls[l0 + t] : 0, eu = hu ? us[u0 + t] : 0;
+                  cp.lo[t] = 3 * (hl ? pos[el] : spare);
+                  cp.up[t] = 3 * (hu ? pos[eu] : spare);
+                  for (int k = 0; k < 3; k++) {
+                    cp.hl[3 * t + k] = hl ? root * lk.c[el] * lk.n[k] : 0.0;
+                    cp.hu[3 * t + k] = hu ? root * lk.c[eu] * lk.n[k] : 0.0;
+                  }
+                }
+                couplings.push_back(cp);
+              }
+          }
+      }
+    // by their lower chain P (a counting sort)
+    auto chain_lo = [&](const Coupling &cp) { return chain_of[cp.lo[0] / 3]; };
+    cpl_start.assign(nchain + 1, 0);
+    for (const Coupling &cp : couplings) cpl_start[chain_lo(cp) + 1]++;
+    for (int c = 0; c < nchain; c++) cpl_start[c + 1] += cpl_start[c];
+    std::vector<Coupling> sorted(couplings.size());
+    std::vector<int> fill(cpl_start.begin(), cpl_start.end() - 1);
+    for (const Coupling &cp : couplings) sorted[fill[chain_lo(cp)]++] = cp;
+    couplings.swap(sorted);
+  }
+
+  // q = (zeta I + dt J) v for owned atoms (v must be current on ghosts); returns v . q over this
+  // rank's atoms
+  double apply_A(double *v, double *out)
   {
     const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
     const double dt = update->dt;
@@ -806,9 +955,16 @@ class FixFibreImplicit : public Fix {
     apply_J(v, out);
     reverse(out);
     int *mask = atom->mask;
-    for (int i = 0; i < nlocal; i++)
-      for (int k = 0; k < 3; k++)
-        out[3 * i + k] = (mask[i] & groupbit) ? zeta * v[3 * i + k] + dt * out[3 * i + k] : 0.0;
+    double vq = 0.0;
+    for (int i = 0; i < nlocal; i++) {
+      const bool in = mask[i] & groupbit;
+      for (int k = 0; k < 3; k++) {
+        const double a = in ? zeta * v[3 * i + k] + dt * out[3 * i + k] : 0.0;
+        out[3 * i + k] = a;
+        vq += v[3 * i + k] * a;
+      }
+    }
+    return vq;
   }
 
   // --- the step ----------------------------------------------------------------------------
@@ -821,7 +977,8 @@ class FixFibreImplicit : public Fix {
     // one spare entry past the ghosts: the target of unused contact slots (kept zero in v)
     for (auto *vec : {&sol, &r, &z, &p, &q}) vec->assign(n3 + 3, 0.0);
     diag.assign(9 * (size_t) nall, 0.0);
-    ywork.assign(3 * (size_t) nlocal + BAND, 0.0);
+    ywork.assign(3 * (size_t) nlocal + BAND + 3, 0.0);    // + the sweep's zero spare
+    wwork.assign(3 * (size_t) nlocal + 3, 0.0);
     links();
     pack_contacts(nall);
 
@@ -861,15 +1018,16 @@ class FixFibreImplicit : public Fix {
       // (the warm start may already solve it: at rest, or when nothing changed)
       for (it = res <= tol ? 0 : 1; it >= 1 && it <= maxiter; it++) {
         forward(p.data());
-        apply_A(p.data(), q.data());
-        const double pq = dot_local(p.data(), q.data());
+        const double pq = sum_all(apply_A(p.data(), q.data()));
         if (!(pq > 0.0)) break;    // exhausted (A is positive definite on the group)
         const double alpha = rz / pq;
+        double rr = 0.0;
         for (int i = 0; i < 3 * nlocal; i++) {
           sol[i] += alpha * p[i];
           r[i] -= alpha * q[i];
+          rr += r[i] * r[i];
         }
-        res = sqrt(dot_local(r.data(), r.data())) / bnorm;
+        res = sqrt(sum_all(rr)) / bnorm;
         if (res <= tol) break;
         precondition(r.data(), z.data());
         const double rz_new = dot_local(r.data(), z.data());
