@@ -380,8 +380,8 @@ class FixFibreImplicit : public Fix {
     double hl[6], hu[6];
   };
   bool sweep = true;
-  std::vector<Coupling> couplings;
-  std::vector<int> cpl_start;
+  std::vector<Coupling> couplings, sorted;    // (sorted: the sort's buffer, kept between steps)
+  std::vector<int> cpl_start, cpl_chain;
   std::vector<tagint> prev_tag;    // the last step's displacement by atom ID (warm start)
   std::vector<double> prev_sol;
   double prev_dt = 0.0;
@@ -389,7 +389,7 @@ class FixFibreImplicit : public Fix {
   int comm_mode = COMM_VEC;
   std::vector<BondLink> bonds;
   std::vector<JointLink> joints;
-  std::vector<int> ca;               // contact links, packed: 4 atoms each
+  std::vector<int> ca;               // contact links, packed: 4 atoms each (3 x index)
   std::vector<double> cg;            // 12 weights sqrt(k) c_m n each
   double last_iter = 0.0, max_iter_seen = 0.0, last_res = 0.0;
   bigint iter_sum = 0, nsolve = 0;
@@ -506,11 +506,11 @@ class FixFibreImplicit : public Fix {
       const double *g = &cg[12 * l];
       double s = 0.0;
       for (int m = 0; m < 4; m++) {
-        const double *va = &v[3 * a[m]];
+        const double *va = &v[a[m]];
         s += g[3 * m] * va[0] + g[3 * m + 1] * va[1] + g[3 * m + 2] * va[2];
       }
       for (int m = 0; m < 4; m++) {
-        double *ya = &y[3 * a[m]];
+        double *ya = &y[a[m]];
         ya[0] += s * g[3 * m];
         ya[1] += s * g[3 * m + 1];
         ya[2] += s * g[3 * m + 2];
@@ -519,7 +519,7 @@ class FixFibreImplicit : public Fix {
   }
 
   // The contact links in a flat, branch-free form for the iteration: per link four atom
-  // indices (an unused slot points at the spare zero entry `nall` of every vector, with weight
+  // offsets 3i (an unused slot points at the spare zero entry `nall` of every vector, with weight
   // 0) and g_m = sqrt(k) c_m n (k >= 0), so that the link's J is sum g_a g_b^T.
   void pack_contacts(int nall)
   {
@@ -534,7 +534,7 @@ class FixFibreImplicit : public Fix {
       const double root = sqrt(lk.k > 0.0 ? lk.k : 0.0);
       for (int m = 0; m < 4; m++) {
         const bool used = lk.a[m] >= 0;
-        ca[4 * l + m] = used ? lk.a[m] : nall;
+        ca[4 * l + m] = 3 * (used ? lk.a[m] : nall);
         for (int k = 0; k < 3; k++) cg[12 * l + 3 * m + k] = used ? root * lk.c[m] * lk.n[k] : 0.0;
       }
     }
@@ -882,6 +882,7 @@ class FixFibreImplicit : public Fix {
   template <class Owned, class AddBlock> void contact_couplings(Owned owned, AddBlock add_block)
   {
     couplings.clear();
+    cpl_chain.clear();
     const int nchain = (int) chain_start.size() - 1;
     const int spare = (int) chain_atoms.size();
     if (jac)
@@ -901,14 +902,40 @@ class FixFibreImplicit : public Fix {
             add_block(pos[m], pos[n], B);
           }
         if (!sweep) continue;
-        // the records of each pair of distinct chains P < Q among the slots (one for two pieces
-        // of two chains)
         const double root = sqrt(update->dt * (lk.k > 0.0 ? lk.k : 0.0));
+        // the records A_QP of slots ls (chain P) and us (chain Q > P), two slots a side each
+        auto emit = [&](const int *ls, int nl, const int *us, int nu) {
+          for (int l0 = 0; l0 < nl; l0 += 2)
+            for (int u0 = 0; u0 < nu; u0 += 2) {
+              Coupling cp;
+              for (int t = 0; t < 2; t++) {
+                const bool hl = l0 + t < nl, hu = u0 + t < nu;
+                const int el = hl ? ls[l0 + t] : 0, eu = hu ? us[u0 + t] : 0;
+                cp.lo[t] = 3 * (hl ? pos[el] : spare);
+                cp.up[t] = 3 * (hu ? pos[eu] : spare);
+                for (int k = 0; k < 3; k++) {
+                  cp.hl[3 * t + k] = hl ? root * lk.c[el] * lk.n[k] : 0.0;
+                  cp.hu[3 * t + k] = hu ? root * lk.c[eu] * lk.n[k] : 0.0;
+                }
+              }
+              couplings.push_back(cp);
+              cpl_chain.push_back(ch[ls[0]]);
+            }
+        };
+        if (ch[0] >= 0 && ch[2] >= 0 && ch[0] != ch[2] && (ch[1] == ch[0] || ch[1] < 0) &&
+            (ch[3] == ch[2] || ch[3] < 0)) {
+          // two pieces on two chains (the rule)
+          int a[2] = {0, 1}, b[2] = {2, 3};
+          const int na = ch[1] < 0 ? 1 : 2, nb = ch[3] < 0 ? 1 : 2;
+          if (ch[0] < ch[2]) emit(a, na, b, nb);
+          else emit(b, nb, a, na);
+          continue;
+        }
+        // else every pair of distinct chains P < Q among the slots (cut chains), once
         for (int m = 0; m < 4; m++)
           for (int n = 0; n < 4; n++) {
             if (ch[m] < 0 || ch[n] <= ch[m]) continue;
-            // each pair (P, Q) once: at its first slot of P and first slot of Q
-            bool first = true;
+            bool first = true;    // at its first slot of P and first slot of Q
             for (int e = 0; e < m && first; e++) first = ch[e] != ch[m];
             for (int e = 0; e < n && first; e++) first = ch[e] != ch[n];
             if (!first) continue;
@@ -917,31 +944,16 @@ class FixFibreImplicit : public Fix {
               if (ch[e] == ch[m]) ls[nl++] = e;
               if (ch[e] == ch[n]) us[nu++] = e;
             }
-            for (int l0 = 0; l0 < nl; l0 += 2)
-              for (int u0 = 0; u0 < nu; u0 += 2) {
-                Coupling cp;
-                for (int t = 0; t < 2; t++) {
-                  const bool hl = l0 + t < nl, hu = u0 + t < nu;
-                  const int el = hl ? ls[l0 + t] : 0, eu = hu ? us[u0 + t] : 0;
-                  cp.lo[t] = 3 * (hl ? pos[el] : spare);
-                  cp.up[t] = 3 * (hu ? pos[eu] : spare);
-                  for (int k = 0; k < 3; k++) {
-                    cp.hl[3 * t + k] = hl ? root * lk.c[el] * lk.n[k] : 0.0;
-                    cp.hu[3 * t + k] = hu ? root * lk.c[eu] * lk.n[k] : 0.0;
-                  }
-                }
-                couplings.push_back(cp);
-              }
+            emit(ls, nl, us, nu);
           }
       }
     // by their lower chain P (a counting sort)
-    auto chain_lo = [&](const Coupling &cp) { return chain_of[cp.lo[0] / 3]; };
     cpl_start.assign(nchain + 1, 0);
-    for (const Coupling &cp : couplings) cpl_start[chain_lo(cp) + 1]++;
+    for (int c : cpl_chain) cpl_start[c + 1]++;
     for (int c = 0; c < nchain; c++) cpl_start[c + 1] += cpl_start[c];
-    std::vector<Coupling> sorted(couplings.size());
+    sorted.resize(couplings.size());
     std::vector<int> fill(cpl_start.begin(), cpl_start.end() - 1);
-    for (const Coupling &cp : couplings) sorted[fill[chain_lo(cp)]++] = cp;
+    for (size_t l = 0; l < couplings.size(); l++) sorted[fill[cpl_chain[l]]++] = couplings[l];
     couplings.swap(sorted);
   }
 
