@@ -379,6 +379,17 @@ class FixFibreImplicit : public Fix {
     int lo[2], up[2];      // 3 x chain-order position of the slots of P and of Q (3 natoms: the zero spare)
     double hl[6], hu[6];
   };
+  // the couplings of J outside the chains' bands and the sweep's records (sgs: A z from the
+  // sweep is completed by them): bonds and joints not within one chain of this rank (their
+  // off-diagonal blocks), contact pairs of slots likewise (y_a += kk n (n . v_b) both ways)
+  struct ContactPair {
+    int a, b;
+    double kk, n[3];
+  };
+  std::vector<int> rest_bonds, rest_joints;
+  std::vector<ContactPair> rest_contacts;
+  bool any_rest = false;    // on any rank
+  std::vector<double> az, tv, rv, wf, lz;
   bool sweep = true;
   std::vector<Coupling> couplings, sorted;    // (sorted: the sort's buffer, kept between steps)
   std::vector<int> cpl_start, cpl_chain;
@@ -687,7 +698,7 @@ class FixFibreImplicit : public Fix {
   // x_c = D_c^-1 (in_c - sum_{c' < c} A_cc' y_c' - sum_{c' > c} A_cc' x_c'). P is symmetric positive
   // definite for any SPD D, as CG requires; what it leaves out (contacts to other ranks' atoms,
   // a chain's contacts with itself beyond its band) is left to the iteration, as in jacobi.
-  void precondition(const double *in, double *out)
+  void precondition(const double *in, double *out, double *aout = nullptr)
   {
     double *y = ywork.data() + BAND;
     const size_t natoms = chain_atoms.size();
@@ -724,6 +735,12 @@ class FixFibreImplicit : public Fix {
           }
         }
       }
+      // A x = (D + L^T) x + L x + R x, and (D + L^T) x is the forward sweep's w: keep it, and
+      // gather L x (lz) in the backward sweep once each chain is final
+      if (aout) {
+        std::copy(w, w + nrow, wf.begin());
+        std::fill(lz.begin(), lz.end(), 0.0);
+      }
       for (int c = nchain - 1; c >= 0; c--) {
         for (int l = cpl_start[c]; l < cpl_start[c + 1]; l++) {
           const Coupling &cp = couplings[l];
@@ -737,6 +754,18 @@ class FixFibreImplicit : public Fix {
           }
         }
         solve_chain(c);
+        if (aout)
+          for (int l = cpl_start[c]; l < cpl_start[c + 1]; l++) {
+            const Coupling &cp = couplings[l];
+            const double *x0 = &y[cp.lo[0]], *x1 = &y[cp.lo[1]];
+            const double s = cp.hl[0] * x0[0] + cp.hl[1] * x0[1] + cp.hl[2] * x0[2] + cp.hl[3] * x1[0] +
+                cp.hl[4] * x1[1] + cp.hl[5] * x1[2];
+            double *l0 = &lz[cp.up[0]], *l1 = &lz[cp.up[1]];
+            for (int k = 0; k < 3; k++) {
+              l0[k] += s * cp.hu[k];
+              l1[k] += s * cp.hu[3 + k];
+            }
+          }
       }
     }
     for (size_t m = 0; m < natoms; m++) {
@@ -746,6 +775,25 @@ class FixFibreImplicit : public Fix {
       dst[2] = y[3 * m + 2];
     }
     for (int i : loose) out[3 * i] = out[3 * i + 1] = out[3 * i + 2] = 0.0;
+    if (!aout) return;
+    for (size_t m = 0; m < natoms; m++) {
+      double *dst = &aout[3 * chain_atoms[m]];
+      for (int k = 0; k < 3; k++) dst[k] = wf[3 * m + k] + lz[3 * m + k];
+    }
+    for (int i : loose) aout[3 * i] = aout[3 * i + 1] = aout[3 * i + 2] = 0.0;
+    if (!any_rest) return;
+    // + dt J_rest out, through the ghosts (every rank takes part: any_rest is global)
+    const int nlocal = atom->nlocal;
+    std::copy(out, out + 3 * (size_t) nlocal, tv.begin());
+    forward(tv.data());
+    std::fill(rv.begin(), rv.end(), 0.0);
+    apply_rest(tv.data(), rv.data());
+    reverse(rv.data());
+    const double dt = update->dt;
+    int *mask = atom->mask;
+    for (int i = 0; i < nlocal; i++)
+      if (mask[i] & groupbit)
+        for (int k = 0; k < 3; k++) aout[3 * i + k] += dt * rv[3 * i + k];
   }
 
   static void mat3mul(const double *a, const double *b, double *out)
@@ -828,17 +876,28 @@ class FixFibreImplicit : public Fix {
           chain_of[chain_pos[a]] == chain_of[chain_pos[b]] && std::abs(chain_pos[a] - chain_pos[b]) <= 2 &&
           chain_pos[a] != chain_pos[b];
     };
-    for (const BondLink &b : bonds) {
+    rest_bonds.clear();
+    rest_joints.clear();
+    rest_contacts.clear();
+    for (size_t n = 0; n < bonds.size(); n++) {
+      const BondLink &b = bonds[n];
       const int i = owned(b.i), j = owned(b.j);
-      if (!in_chain(i, j)) continue;
+      if (!in_chain(i, j)) {
+        rest_bonds.push_back((int) n);
+        continue;
+      }
       double B[9];
       bond_matrix(b, B);
       for (int k = 0; k < 9; k++) B[k] = -B[k];    // the (i, j) block
       add_block(chain_pos[i], chain_pos[j], B);
     }
-    for (const JointLink &jl : joints) {
+    for (size_t n = 0; n < joints.size(); n++) {
+      const JointLink &jl = joints[n];
       const int i = owned(jl.i), j = owned(jl.j), k = owned(jl.k);
-      if (!in_chain(i, j) || !in_chain(j, k) || !in_chain(i, k)) continue;
+      if (!in_chain(i, j) || !in_chain(j, k) || !in_chain(i, k)) {
+        rest_joints.push_back((int) n);
+        continue;
+      }
       // (i,j) = -K Pa (Pa + Pb), (j,k) = -K (Pa + Pb) Pb, (i,k) = K Pa Pb (joint_projectors)
       double Pa[9], Pb[9], S[9], B[9];
       joint_projectors(jl, Pa, Pb);
@@ -895,7 +954,14 @@ class FixFibreImplicit : public Fix {
         }
         for (int m = 0; m < 4; m++)
           for (int n = m + 1; n < 4; n++) {
-            if (ch[m] < 0 || ch[m] != ch[n] || pos[m] == pos[n] || std::abs(pos[m] - pos[n]) > 2) continue;
+            if (lk.a[m] < 0 || lk.a[n] < 0) continue;
+            const bool band_pair = ch[m] >= 0 && ch[m] == ch[n] && pos[m] != pos[n] && std::abs(pos[m] - pos[n]) <= 2;
+            // between two chains of this rank: the sweep's records (sgs) or the iteration's (jacobi)
+            if (!band_pair && !(ch[m] >= 0 && ch[n] >= 0 && ch[m] != ch[n])) {
+              ContactPair cp = {lk.a[m], lk.a[n], lk.k * lk.c[m] * lk.c[n], {lk.n[0], lk.n[1], lk.n[2]}};
+              rest_contacts.push_back(cp);
+            }
+            if (!band_pair) continue;
             double B[9];
             for (int a = 0; a < 3; a++)
               for (int b = 0; b < 3; b++) B[3 * a + b] = lk.k * lk.c[m] * lk.c[n] * lk.n[a] * lk.n[b];
@@ -955,6 +1021,59 @@ class FixFibreImplicit : public Fix {
     std::vector<int> fill(cpl_start.begin(), cpl_start.end() - 1);
     for (size_t l = 0; l < couplings.size(); l++) sorted[fill[cpl_chain[l]]++] = couplings[l];
     couplings.swap(sorted);
+    int any = !(rest_bonds.empty() && rest_joints.empty() && rest_contacts.empty()), all = 0;
+    MPI_Allreduce(&any, &all, 1, MPI_INT, MPI_MAX, world);
+    any_rest = all;
+  }
+
+  // y += J_rest v: the couplings of J that neither the chains' bands nor the sweep's records
+  // hold (v current on ghosts; y on owned and ghost atoms)
+  void apply_rest(const double *v, double *y) const
+  {
+    for (int n : rest_bonds) {
+      const BondLink &b = bonds[n];
+      // the off-diagonal blocks -M: y_i -= M v_j, y_j -= M v_i
+      double vi[3], vj[3];
+      for (int k = 0; k < 3; k++) {
+        vi[k] = -v[3 * b.j + k];
+        vj[k] = v[3 * b.i + k];
+      }
+      const double ei = dot3(b.e, vi), ej = dot3(b.e, vj);
+      for (int k = 0; k < 3; k++) {
+        y[3 * b.i + k] += b.s * (ei * b.e[k] + b.c * (vi[k] - ei * b.e[k]));
+        y[3 * b.j + k] -= b.s * (ej * b.e[k] + b.c * (vj[k] - ej * b.e[k]));
+      }
+    }
+    for (int n : rest_joints) {
+      // the whole joint less its diagonal blocks K Pa Pa, K (Pa + Pb)^2, K Pb Pb
+      const JointLink &jl = joints[n];
+      const double *vi = &v[3 * jl.i], *vj = &v[3 * jl.j], *vk = &v[3 * jl.k];
+      double da[3] = {vj[0] - vi[0], vj[1] - vi[1], vj[2] - vi[2]};
+      double db[3] = {vk[0] - vj[0], vk[1] - vj[1], vk[2] - vj[2]};
+      joint_response(jl, da, db, y);
+      double t[3], u[3], w[3], a[3], b[3];
+      proj(jl.ta, jl.ia, vi, t);
+      proj(jl.ta, jl.ia, t, u);
+      proj(jl.tb, jl.ib, vk, t);
+      proj(jl.tb, jl.ib, t, w);
+      proj(jl.ta, jl.ia, vj, a);
+      proj(jl.tb, jl.ib, vj, b);
+      for (int k = 0; k < 3; k++) t[k] = a[k] + b[k];
+      proj(jl.ta, jl.ia, t, a);
+      proj(jl.tb, jl.ib, t, b);
+      for (int k = 0; k < 3; k++) {
+        y[3 * jl.i + k] -= kbend * u[k];
+        y[3 * jl.k + k] -= kbend * w[k];
+        y[3 * jl.j + k] -= kbend * (a[k] + b[k]);
+      }
+    }
+    for (const ContactPair &cp : rest_contacts) {
+      const double sa = cp.kk * dot3(cp.n, &v[3 * cp.b]), sb = cp.kk * dot3(cp.n, &v[3 * cp.a]);
+      for (int k = 0; k < 3; k++) {
+        y[3 * cp.a + k] += sa * cp.n[k];
+        y[3 * cp.b + k] += sb * cp.n[k];
+      }
+    }
   }
 
   // q = (zeta I + dt J) v for owned atoms (v must be current on ghosts); returns v . q over this
@@ -991,6 +1110,13 @@ class FixFibreImplicit : public Fix {
     diag.assign(9 * (size_t) nall, 0.0);
     ywork.assign(3 * (size_t) nlocal + BAND + 3, 0.0);    // + the sweep's zero spare
     wwork.assign(3 * (size_t) nlocal + 3, 0.0);
+    if (sweep) {
+      az.assign(3 * (size_t) nlocal, 0.0);
+      wf.assign(3 * (size_t) nlocal + 3, 0.0);
+      lz.assign(3 * (size_t) nlocal + 3, 0.0);
+      tv.assign(n3 + 3, 0.0);
+      rv.assign(n3 + 3, 0.0);
+    }
     links();
     pack_contacts(nall);
 
@@ -1024,13 +1150,21 @@ class FixFibreImplicit : public Fix {
         for (int i = nlocal; i < nall; i++) sol[3 * i] = sol[3 * i + 1] = sol[3 * i + 2] = 0.0;
       }
       res = sqrt(dot_local(r.data(), r.data())) / bnorm;
-      precondition(r.data(), z.data());
+      // with the sweep, A z comes out of the preconditioner (az) and q = A p follows p's
+      // recurrence, q = A z + beta q: no product with A in the iteration
+      double *azp = sweep ? az.data() : nullptr;
+      precondition(r.data(), z.data(), azp);
       std::copy(z.begin(), z.begin() + 3 * nlocal, p.begin());
+      if (sweep) std::copy(az.begin(), az.begin() + 3 * nlocal, q.begin());
       double rz = dot_local(r.data(), z.data());
+      double pq_swept = sweep ? dot_local(p.data(), q.data()) : 0.0;
       // (the warm start may already solve it: at rest, or when nothing changed)
       for (it = res <= tol ? 0 : 1; it >= 1 && it <= maxiter; it++) {
-        forward(p.data());
-        const double pq = sum_all(apply_A(p.data(), q.data()));
+        double pq = pq_swept;
+        if (!sweep) {
+          forward(p.data());
+          pq = sum_all(apply_A(p.data(), q.data()));
+        }
         if (!(pq > 0.0)) break;    // exhausted (A is positive definite on the group)
         const double alpha = rz / pq;
         double rr = 0.0;
@@ -1041,11 +1175,20 @@ class FixFibreImplicit : public Fix {
         }
         res = sqrt(sum_all(rr)) / bnorm;
         if (res <= tol) break;
-        precondition(r.data(), z.data());
+        precondition(r.data(), z.data(), azp);
         const double rz_new = dot_local(r.data(), z.data());
         const double beta = rz_new / rz;
         rz = rz_new;
-        for (int i = 0; i < 3 * nlocal; i++) p[i] = z[i] + beta * p[i];
+        if (sweep) {
+          double pq_local = 0.0;
+          for (int i = 0; i < 3 * nlocal; i++) {
+            p[i] = z[i] + beta * p[i];
+            q[i] = az[i] + beta * q[i];
+            pq_local += p[i] * q[i];
+          }
+          pq_swept = sum_all(pq_local);
+        } else
+          for (int i = 0; i < 3 * nlocal; i++) p[i] = z[i] + beta * p[i];
       }
       if (it > maxiter) {
         if (!std::isfinite(res))
