@@ -1,7 +1,8 @@
 // fix fibre/implicit: the overdamped update of the bead chains as one linearised implicit
 // Euler step, so that the stiff bonds, joints and contacts do not limit the time step.
 //
-//   fix ID group fibre/implicit zeta bend K [tol T] [maxiter N] [reneighbor shear|lammps]
+//   fix ID group fibre/implicit zeta bend K [tol T] [maxiter N] [precondition sgs|jacobi]
+//       [reneighbor shear|lammps]
 //
 // Model. Each bead moves with the flow plus its force over its drag, zeta (x' - x)/dt =
 // zeta u(x') + F(x'). Linearising F(x') = F(x) - J (x' - x) and leaving the affine part to
@@ -22,15 +23,22 @@
 // Friction, rotational friction and other forces enter the right-hand side explicitly.
 // Atoms outside the fix group do not move (delta = 0: a clamp), but still load the others.
 //
-// Solver. Conjugate gradients over the owned atoms, preconditioned by the exact solve of each
-// chain's part of the matrix: the 3x3 diagonal blocks (with the contacts' self terms) and the
-// couplings of the chain's own bonds and joints, one and two beads apart, factorised by a
-// banded Cholesky (lower bandwidth 8 in the chain's 3n unknowns, O(n) per chain). A chain runs
-// on through periodic images (a ghost image stands for its owned atom) and is cut only where a
-// bond crosses to another rank. A free fibre's step is then solved in one iteration; the
-// iterations count the coupling by contacts (and by rank boundaries).
-// J p is applied interaction by interaction on owned and ghost atoms, with a forward
-// communication of p and a reverse one of J p per iteration (so MPI runs the same code).
+// Solver. Conjugate gradients over the owned atoms. The blocks of the preconditioner are the
+// chains' parts of the matrix, D: the 3x3 diagonal blocks (with the contacts' self terms) and the
+// couplings of the chain's own bonds, joints and contacts, one and two beads apart, factorised
+// by a banded Cholesky (lower bandwidth 8 in the chain's 3n unknowns, O(n) per chain). A chain
+// runs on through periodic images (a ghost image stands for its owned atom) and is cut only
+// where a bond crosses to another rank. `precondition jacobi` solves the chains alone (P = D);
+// `precondition sgs` (default) adds a symmetric block Gauss-Seidel sweep over the chains of a
+// rank, P = (D + L) D^-1 (D + L^T) with L the contacts between them (about half the iterations
+// in the paper cell); contacts to other ranks' atoms stay with the iteration, so that P is
+// symmetric positive definite and MPI runs the same code. A free fibre's step is solved in one
+// iteration either way. J p is applied interaction by interaction on owned and ghost atoms, with
+// a forward communication of p and a reverse one of J p (so MPI runs the same code): per
+// iteration with jacobi; with sgs the sweep yields A z itself (the forward sweep's right-hand
+// sides are (D + L^T) z), completed by the couplings that neither D nor L hold (across ranks,
+// through the ghosts; none in a serial cell but a fibre's contacts with itself), and A p follows
+// p's recurrence.
 // The solve starts from the last step's displacement (matched by atom ID; cold at the first
 // step of every run, so that runs continued from checkpoints are exact). Convergence:
 // |r| <= tol |b| (default 1e-6), at most maxiter iterations (default 500; not
@@ -357,7 +365,9 @@ class FixFibreImplicit : public Fix {
   double memory_usage() override
   {
     return (double) (sol.capacity() + r.capacity() + z.capacity() + p.capacity() + q.capacity() +
-                     diag.capacity() + band.capacity()) * sizeof(double) +
+                     diag.capacity() + band.capacity() + ywork.capacity() + wwork.capacity() + az.capacity() +
+                     wf.capacity() + lz.capacity() + tv.capacity() + rv.capacity()) * sizeof(double) +
+        (double) (couplings.capacity() + sorted.capacity()) * sizeof(Coupling) +
         (double) bonds.capacity() * sizeof(BondLink) + (double) joints.capacity() * sizeof(JointLink);
   }
 
@@ -1105,8 +1115,11 @@ class FixFibreImplicit : public Fix {
     const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
     const size_t n3 = 3 * (size_t) nall;
     const double dt = update->dt;
-    // one spare entry past the ghosts: the target of unused contact slots (kept zero in v)
-    for (auto *vec : {&sol, &r, &z, &p, &q}) vec->assign(n3 + 3, 0.0);
+    // one spare entry past the ghosts: the target of unused contact slots (kept zero in v); z
+    // lives on owned atoms only, and so does p with the sweep (no product with A in the iteration)
+    for (auto *vec : {&sol, &r, &q}) vec->assign(n3 + 3, 0.0);
+    z.assign(3 * (size_t) nlocal, 0.0);
+    p.assign(sweep ? 3 * (size_t) nlocal : n3 + 3, 0.0);
     diag.assign(9 * (size_t) nall, 0.0);
     ywork.assign(3 * (size_t) nlocal + BAND + 3, 0.0);    // + the sweep's zero spare
     wwork.assign(3 * (size_t) nlocal + 3, 0.0);
@@ -1114,8 +1127,6 @@ class FixFibreImplicit : public Fix {
       az.assign(3 * (size_t) nlocal, 0.0);
       wf.assign(3 * (size_t) nlocal + 3, 0.0);
       lz.assign(3 * (size_t) nlocal + 3, 0.0);
-      tv.assign(n3 + 3, 0.0);
-      rv.assign(n3 + 3, 0.0);
     }
     links();
     pack_contacts(nall);
@@ -1127,6 +1138,10 @@ class FixFibreImplicit : public Fix {
     comm->reverse_comm(this, 9);
     comm_mode = COMM_VEC;
     factor_chains(diag.data());
+    if (sweep && any_rest) {
+      tv.assign(n3 + 3, 0.0);
+      rv.assign(n3 + 3, 0.0);
+    }
 
     // right-hand side b = dt F - dt^2 J u (in r)
     flow_term(r.data());
