@@ -700,6 +700,21 @@ class FixFibreImplicit : public Fix {
     }
   }
 
+  // one coupling record's product: dst[to] += SIGN ht (hf . src[from]) (two slots a side,
+  // offsets 3 x position)
+  template <int SIGN>
+  static void couple(const int *from, const double *hf, const int *to, const double *ht, const double *src,
+                     double *dst)
+  {
+    const double *s0 = &src[from[0]], *s1 = &src[from[1]];
+    const double s = SIGN * (hf[0] * s0[0] + hf[1] * s0[1] + hf[2] * s0[2] + hf[3] * s1[0] + hf[4] * s1[1] + hf[5] * s1[2]);
+    double *d0 = &dst[to[0]], *d1 = &dst[to[1]];
+    for (int k = 0; k < 3; k++) {
+      d0[k] += s * ht[k];
+      d1[k] += s * ht[3 + k];
+    }
+  }
+
   // out = P^-1 in, in chain order; atoms outside the group (no chain) stay put.
   // jacobi: the chains' own solves, P = D (the chains' banded blocks).
   // sgs: the symmetric block Gauss-Seidel sweep with the chains as blocks, P = (D + L) D^-1 (D + L^T),
@@ -735,14 +750,7 @@ class FixFibreImplicit : public Fix {
         solve_chain(c);
         for (int l = cpl_start[c]; l < cpl_start[c + 1]; l++) {
           const Coupling &cp = couplings[l];
-          const double *y0 = &y[cp.lo[0]], *y1 = &y[cp.lo[1]];
-          const double s = cp.hl[0] * y0[0] + cp.hl[1] * y0[1] + cp.hl[2] * y0[2] + cp.hl[3] * y1[0] +
-              cp.hl[4] * y1[1] + cp.hl[5] * y1[2];
-          double *w0 = &w[cp.up[0]], *w1 = &w[cp.up[1]];
-          for (int k = 0; k < 3; k++) {
-            w0[k] -= s * cp.hu[k];
-            w1[k] -= s * cp.hu[3 + k];
-          }
+          couple<-1>(cp.lo, cp.hl, cp.up, cp.hu, y, w);
         }
       }
       // A x = (D + L^T) x + L x + R x, and (D + L^T) x is the forward sweep's w: keep it, and
@@ -754,27 +762,13 @@ class FixFibreImplicit : public Fix {
       for (int c = nchain - 1; c >= 0; c--) {
         for (int l = cpl_start[c]; l < cpl_start[c + 1]; l++) {
           const Coupling &cp = couplings[l];
-          const double *x0 = &y[cp.up[0]], *x1 = &y[cp.up[1]];
-          const double s = cp.hu[0] * x0[0] + cp.hu[1] * x0[1] + cp.hu[2] * x0[2] + cp.hu[3] * x1[0] +
-              cp.hu[4] * x1[1] + cp.hu[5] * x1[2];
-          double *w0 = &w[cp.lo[0]], *w1 = &w[cp.lo[1]];
-          for (int k = 0; k < 3; k++) {
-            w0[k] -= s * cp.hl[k];
-            w1[k] -= s * cp.hl[3 + k];
-          }
+          couple<-1>(cp.up, cp.hu, cp.lo, cp.hl, y, w);
         }
         solve_chain(c);
         if (aout)
           for (int l = cpl_start[c]; l < cpl_start[c + 1]; l++) {
             const Coupling &cp = couplings[l];
-            const double *x0 = &y[cp.lo[0]], *x1 = &y[cp.lo[1]];
-            const double s = cp.hl[0] * x0[0] + cp.hl[1] * x0[1] + cp.hl[2] * x0[2] + cp.hl[3] * x1[0] +
-                cp.hl[4] * x1[1] + cp.hl[5] * x1[2];
-            double *l0 = &lz[cp.up[0]], *l1 = &lz[cp.up[1]];
-            for (int k = 0; k < 3; k++) {
-              l0[k] += s * cp.hu[k];
-              l1[k] += s * cp.hu[3 + k];
-            }
+            couple<1>(cp.lo, cp.hl, cp.up, cp.hu, y, lz.data());
           }
       }
     }
