@@ -42,7 +42,7 @@ def test_the_sweep_gives_the_converged_step(tmp_path):
     """One step from the packed start (cold CG): the sweep at the step's tolerance 1e-4 gives the
     displacement of the chains' own solves converged to 1e-10 to the error that tolerance allows
     (measured 5.5e-4 of the step; the chains' own solves at 1e-4: 7.4e-4); converged to 1e-10,
-    the two agree to 3.5e-9, in 53 iterations against 98."""
+    the two agree to 3.3e-9, in 52 iterations against 98."""
     ref, ref_stats = _run(tmp_path, "ref", "jacobi", 1e-10, 1)
     sgs, sgs_stats = _run(tmp_path, "sgs", "sgs", 1e-4, 1)
     tight, tight_stats = _run(tmp_path, "tight", "sgs", 1e-10, 1)
