@@ -398,6 +398,7 @@ class FixFibreImplicit : public Fix {
   };
   std::vector<int> rest_bonds, rest_joints;
   std::vector<ContactPair> rest_contacts;
+  std::vector<ContactPair> chain_contacts;    // within one chain beyond its band: chain-order offsets 3 pos, kk with dt
   bool any_rest = false;    // on any rank
   std::vector<double> az, tv, rv, wf, lz;
   bool sweep = true;
@@ -754,7 +755,8 @@ class FixFibreImplicit : public Fix {
         }
       }
       // A x = (D + L^T) x + L x + R x, and (D + L^T) x is the forward sweep's w: keep it, and
-      // gather L x (lz) in the backward sweep once each chain is final
+      // gather L x (lz) in the backward sweep once each chain is final, then a chain's own
+      // contacts beyond its band
       if (aout) {
         std::copy(w, w + nrow, wf.begin());
         std::fill(lz.begin(), lz.end(), 0.0);
@@ -771,6 +773,14 @@ class FixFibreImplicit : public Fix {
             couple<1>(cp.lo, cp.hl, cp.up, cp.hu, y, lz.data());
           }
       }
+      if (aout)
+        for (const ContactPair &cp : chain_contacts) {
+          const double sa = cp.kk * dot3(cp.n, &y[cp.b]), sb = cp.kk * dot3(cp.n, &y[cp.a]);
+          for (int k = 0; k < 3; k++) {
+            lz[cp.a + k] += sa * cp.n[k];
+            lz[cp.b + k] += sb * cp.n[k];
+          }
+        }
     }
     for (size_t m = 0; m < natoms; m++) {
       double *dst = &out[3 * chain_atoms[m]];
@@ -883,6 +893,7 @@ class FixFibreImplicit : public Fix {
     rest_bonds.clear();
     rest_joints.clear();
     rest_contacts.clear();
+    chain_contacts.clear();
     for (size_t n = 0; n < bonds.size(); n++) {
       const BondLink &b = bonds[n];
       const int i = owned(b.i), j = owned(b.j);
@@ -950,9 +961,9 @@ class FixFibreImplicit : public Fix {
     const int spare = (int) chain_atoms.size();
     if (jac)
       for (const FibreContactLink &lk : jac->links) {
-        int pos[4], ch[4];
+        int pos[4], ch[4], own[4];
         for (int m = 0; m < 4; m++) {
-          const int o = lk.a[m] >= 0 ? owned(lk.a[m]) : -1;
+          const int o = own[m] = lk.a[m] >= 0 ? owned(lk.a[m]) : -1;
           pos[m] = o >= 0 ? chain_pos[o] : -1;
           ch[m] = pos[m] >= 0 ? chain_of[pos[m]] : -1;
         }
@@ -960,10 +971,19 @@ class FixFibreImplicit : public Fix {
           for (int n = m + 1; n < 4; n++) {
             if (lk.a[m] < 0 || lk.a[n] < 0) continue;
             const bool band_pair = ch[m] >= 0 && ch[m] == ch[n] && pos[m] != pos[n] && std::abs(pos[m] - pos[n]) <= 2;
-            // between two chains of this rank: the sweep's records (sgs) or the iteration's (jacobi)
+            // between two chains of this rank: the sweep's records (sgs) or the iteration's
+            // (jacobi); else, within a chain beyond its band: applied in chain order; with an atom
+            // outside the group: nothing (its displacement is zero, its row unused); with another
+            // rank's atom: through the ghosts
             if (!band_pair && !(ch[m] >= 0 && ch[n] >= 0 && ch[m] != ch[n])) {
-              ContactPair cp = {lk.a[m], lk.a[n], lk.k * lk.c[m] * lk.c[n], {lk.n[0], lk.n[1], lk.n[2]}};
-              rest_contacts.push_back(cp);
+              const double kk = lk.k * lk.c[m] * lk.c[n];
+              if (ch[m] >= 0 && ch[n] >= 0) {
+                ContactPair cp = {3 * pos[m], 3 * pos[n], update->dt * kk, {lk.n[0], lk.n[1], lk.n[2]}};
+                chain_contacts.push_back(cp);
+              } else if (!((own[m] >= 0 && ch[m] < 0) || (own[n] >= 0 && ch[n] < 0))) {
+                ContactPair cp = {lk.a[m], lk.a[n], kk, {lk.n[0], lk.n[1], lk.n[2]}};
+                rest_contacts.push_back(cp);
+              }
             }
             if (!band_pair) continue;
             double B[9];
