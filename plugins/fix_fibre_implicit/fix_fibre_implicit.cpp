@@ -36,9 +36,10 @@
 // iteration either way. J p is applied interaction by interaction on owned and ghost atoms, with
 // a forward communication of p and a reverse one of J p (so MPI runs the same code): per
 // iteration with jacobi; with sgs the sweep yields A z itself (the forward sweep's right-hand
-// sides are (D + L^T) z), completed by the couplings that neither D nor L hold (across ranks,
-// through the ghosts; none in a serial cell but a fibre's contacts with itself), and A p follows
-// p's recurrence.
+// sides are (D + L^T) z), completed by the couplings that neither D nor L hold (a chain's own
+// contacts beyond its band, in chain order; contacts across ranks and bonds or joints not within
+// one chain, through the ghosts: none in a serial cell of free fibres), and A p follows p's
+// recurrence.
 // The solve starts from the last step's displacement (matched by atom ID; cold at the first
 // step of every run, so that runs continued from checkpoints are exact). Convergence:
 // |r| <= tol |b| (default 1e-6), at most maxiter iterations (default 500; not
