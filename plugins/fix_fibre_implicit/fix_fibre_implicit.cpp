@@ -1,7 +1,8 @@
 // fix fibre/implicit: the overdamped update of the bead chains as one linearised implicit
 // Euler step, so that the stiff bonds, joints and contacts do not limit the time step.
 //
-//   fix ID group fibre/implicit zeta bend K [tol T] [maxiter N] [contacts N E] [reneighbor shear|lammps]
+//   fix ID group fibre/implicit zeta bend K [tol T] [maxiter N] [contacts N E]
+//       [precondition sgs|jacobi] [reneighbor shear|lammps]
 //
 // Model. Each bead moves with the flow plus its force over its drag, zeta (x' - x)/dt =
 // zeta u(x') + F(x'). Linearising F(x') = F(x) - J (x' - x) and leaving the affine part to
@@ -22,15 +23,23 @@
 // Friction, rotational friction and other forces enter the right-hand side explicitly.
 // Atoms outside the fix group do not move (delta = 0: a clamp), but still load the others.
 //
-// Solver. Conjugate gradients over the owned atoms, preconditioned by the exact solve of each
-// chain's part of the matrix: the 3x3 diagonal blocks (with the contacts' self terms) and the
-// couplings of the chain's own bonds and joints, one and two beads apart, factorised by a
-// banded Cholesky (lower bandwidth 8 in the chain's 3n unknowns, O(n) per chain). A chain runs
-// on through periodic images (a ghost image stands for its owned atom) and is cut only where a
-// bond crosses to another rank. A free fibre's step is then solved in one iteration; the
-// iterations count the coupling by contacts (and by rank boundaries).
-// J p is applied interaction by interaction on owned and ghost atoms, with a forward
-// communication of p and a reverse one of J p per iteration (so MPI runs the same code).
+// Solver. Conjugate gradients over the owned atoms. The blocks of the preconditioner are the
+// chains' parts of the matrix, D: the 3x3 diagonal blocks (with the contacts' self terms) and the
+// couplings of the chain's own bonds, joints and contacts, one and two beads apart, factorised
+// by a banded Cholesky (lower bandwidth 8 in the chain's 3n unknowns, O(n) per chain). A chain
+// runs on through periodic images (a ghost image stands for its owned atom) and is cut only
+// where a bond crosses to another rank. `precondition jacobi` solves the chains alone (P = D);
+// `precondition sgs` (default) adds a symmetric block Gauss-Seidel sweep over the chains of a
+// rank, P = (D + L) D^-1 (D + L^T) with L the contacts between them (about half the iterations
+// in the paper cell); contacts to other ranks' atoms stay with the iteration, so that P is
+// symmetric positive definite and MPI runs the same code. A free fibre's step is solved in one
+// iteration either way. J p is applied interaction by interaction on owned and ghost atoms, with
+// a forward communication of p and a reverse one of J p (so MPI runs the same code): per
+// iteration with jacobi; with sgs the sweep yields A z itself (the forward sweep's right-hand
+// sides are (D + L^T) z), completed by the couplings that neither D nor L hold (a chain's own
+// contacts beyond its band, in chain order; contacts across ranks and bonds or joints not within
+// one chain, through the ghosts: none in a serial cell of free fibres), and A p follows p's
+// recurrence.
 // The solve starts from the last step's displacement (matched by atom ID; cold at the first
 // step of every run, so that runs continued from checkpoints are exact). Convergence:
 // |r| <= tol |b| (default 1e-6), at most maxiter iterations (default 500; not
@@ -128,7 +137,7 @@ class FixFibreImplicit : public Fix {
   {
     if (narg < 6 || strcmp(arg[4], "bend") != 0)
       error->all(FLERR, "Illegal fix fibre/implicit command: fix ID all fibre/implicit zeta bend K "
-                        "[tol T] [maxiter N]");
+                        "[tol T] [maxiter N] [precondition sgs|jacobi] [reneighbor shear|lammps]");
     zeta = utils::numeric(FLERR, arg[3], false, lmp);
     kbend = utils::numeric(FLERR, arg[5], false, lmp);
     if (zeta <= 0.0) error->all(FLERR, "fix fibre/implicit: zeta must be > 0");
@@ -151,6 +160,13 @@ class FixFibreImplicit : public Fix {
         if (newton_max < 0) error->all(FLERR, "fix fibre/implicit: contacts N must be >= 0");
         if (newton_tol <= 0.0) error->all(FLERR, "fix fibre/implicit: contacts E must be > 0");
         iarg++;
+      } else if (strcmp(arg[iarg], "precondition") == 0) {
+        if (strcmp(arg[iarg + 1], "sgs") == 0)
+          sweep = true;
+        else if (strcmp(arg[iarg + 1], "jacobi") == 0)
+          sweep = false;
+        else
+          error->all(FLERR, "fix fibre/implicit: precondition must be sgs or jacobi");
       } else if (strcmp(arg[iarg], "reneighbor") == 0) {
         if (strcmp(arg[iarg + 1], "shear") == 0)
           shear_check = true;
@@ -159,7 +175,8 @@ class FixFibreImplicit : public Fix {
         else
           error->all(FLERR, "fix fibre/implicit: reneighbor must be shear or lammps");
       } else
-        error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, maxiter, contacts or reneighbor", arg[iarg]);
+        error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, maxiter, contacts, precondition or "
+                   "reneighbor", arg[iarg]);
     }
     time_integrate = 1;
     vector_flag = 1;
@@ -365,7 +382,9 @@ class FixFibreImplicit : public Fix {
   double memory_usage() override
   {
     return (double) (sol.capacity() + r.capacity() + z.capacity() + p.capacity() + q.capacity() +
-                     diag.capacity() + band.capacity()) * sizeof(double) +
+                     diag.capacity() + band.capacity() + ywork.capacity() + wwork.capacity() + az.capacity() +
+                     wf.capacity() + lz.capacity() + tv.capacity() + rv.capacity()) * sizeof(double) +
+        (double) (couplings.capacity() + sorted.capacity()) * sizeof(Coupling) +
         (double) bonds.capacity() * sizeof(BondLink) + (double) joints.capacity() * sizeof(JointLink);
   }
 
@@ -378,10 +397,34 @@ class FixFibreImplicit : public Fix {
   std::vector<double> s_lin, k_lin, d_flow;    // per contact link: linearisation point, stiffness, d + dt n.(M del)
   double *bond_k = nullptr, *bond_r0 = nullptr;
   FibreContactJacobian *jac = nullptr;
-  std::vector<double> sol, r, z, p, q, diag, band, ywork;
+  std::vector<double> sol, r, z, p, q, diag, band, ywork, wwork;
   static constexpr int BAND = 8, BW1 = BAND + 1;    // lower bandwidth of a chain's 3n rows
   std::vector<int> chain_atoms, chain_start;    // owned atoms by chain (CSR)
   std::vector<int> chain_pos, chain_of;         // position of each owned atom in chain_atoms (-1: none); chain of each position
+  std::vector<int> loose;                       // owned atoms in no chain (outside the group)
+  // the symmetric block Gauss-Seidel sweep over the chains (precondition sgs): the couplings
+  // A_QP = h_up h_lo^T between chains P < Q of this rank by contacts, h = sqrt(dt k) c_m n on up to
+  // two slots of each side (a contact with more slots on a side, where a chain is cut, takes
+  // several records); sorted by P (CSR cpl_start), as both sweeps read them
+  struct Coupling {
+    int lo[2], up[2];      // 3 x chain-order position of the slots of P and of Q (3 natoms: the zero spare)
+    double hl[6], hu[6];
+  };
+  // the couplings of J outside the chains' bands and the sweep's records (sgs: A z from the
+  // sweep is completed by them): bonds and joints not within one chain of this rank (their
+  // off-diagonal blocks), contact pairs of slots likewise (y_a += kk n (n . v_b) both ways)
+  struct ContactPair {
+    int a, b;
+    double kk, n[3];
+  };
+  std::vector<int> rest_bonds, rest_joints;
+  std::vector<ContactPair> rest_contacts;
+  std::vector<ContactPair> chain_contacts;    // within one chain beyond its band: chain-order offsets 3 pos, kk with dt
+  bool any_rest = false;    // on any rank
+  std::vector<double> az, tv, rv, wf, lz;
+  bool sweep = true;
+  std::vector<Coupling> couplings, sorted;    // (sorted: the sort's buffer, kept between steps)
+  std::vector<int> cpl_start, cpl_chain;
   std::vector<tagint> prev_tag;    // the last step's displacement by atom ID (warm start)
   std::vector<double> prev_sol;
   double prev_dt = 0.0;
@@ -389,8 +432,8 @@ class FixFibreImplicit : public Fix {
   int comm_mode = COMM_VEC;
   std::vector<BondLink> bonds;
   std::vector<JointLink> joints;
-  std::vector<int> ca;               // contact links, packed: 4 atoms each
-  std::vector<double> cg, ck;        // 12 weights c_m n each, stiffness each
+  std::vector<int> ca;               // contact links, packed: 4 atoms each (3 x index)
+  std::vector<double> cg;            // 12 weights sqrt(k) c_m n each
   double last_iter = 0.0, max_iter_seen = 0.0, last_res = 0.0;
   bigint iter_sum = 0, nsolve = 0;
   // shear-aware re-neighbouring
@@ -499,19 +542,18 @@ class FixFibreImplicit : public Fix {
       double db[3] = {vk[0] - vj[0], vk[1] - vj[1], vk[2] - vj[2]};
       joint_response(jl, da, db, y);
     }
-    // contacts, from the packed copy (see pack_contacts): y_a += k (sum_b g_b . v_b) g_a
-    const size_t nc = ck.size();
+    // contacts, from the packed copy (see pack_contacts): y_a += (sum_b g_b . v_b) g_a
+    const size_t nc = ca.size() / 4;
     for (size_t l = 0; l < nc; l++) {
       const int *a = &ca[4 * l];
       const double *g = &cg[12 * l];
       double s = 0.0;
       for (int m = 0; m < 4; m++) {
-        const double *va = &v[3 * a[m]];
+        const double *va = &v[a[m]];
         s += g[3 * m] * va[0] + g[3 * m + 1] * va[1] + g[3 * m + 2] * va[2];
       }
-      s *= ck[l];
       for (int m = 0; m < 4; m++) {
-        double *ya = &y[3 * a[m]];
+        double *ya = &y[a[m]];
         ya[0] += s * g[3 * m];
         ya[1] += s * g[3 * m + 1];
         ya[2] += s * g[3 * m + 2];
@@ -520,23 +562,22 @@ class FixFibreImplicit : public Fix {
   }
 
   // The contact links in a flat, branch-free form for the iteration: per link four atom
-  // indices (an unused slot points at the spare zero entry `nall` of every vector, with weight
-  // 0), g_m = c_m n, and k.
+  // offsets 3i (an unused slot points at the spare zero entry `nall` of every vector, with weight
+  // 0) and g_m = sqrt(k) c_m n (k >= 0), so that the link's J is sum g_a g_b^T.
   void pack_contacts(int nall)
   {
     ca.clear();
     cg.clear();
-    ck.clear();
     if (!jac) return;
     // links with k = 0 (listed beyond the cutoff, geometry only) take no part
     for (const FibreContactLink &lk : jac->links) {
       if (!(lk.k > 0.0)) continue;
+      const double root = sqrt(lk.k);
       for (int m = 0; m < 4; m++) {
         const bool used = lk.a[m] >= 0;
-        ca.push_back(used ? lk.a[m] : nall);
-        for (int k = 0; k < 3; k++) cg.push_back(used ? lk.c[m] * lk.n[k] : 0.0);
+        ca.push_back(3 * (used ? lk.a[m] : nall));
+        for (int k = 0; k < 3; k++) cg.push_back(used ? root * lk.c[m] * lk.n[k] : 0.0);
       }
-      ck.push_back(lk.k);
     }
   }
 
@@ -642,33 +683,28 @@ class FixFibreImplicit : public Fix {
     comm->forward_comm(this, 3);
   }
 
-  double dot_local(const double *a, const double *b) const
+  double sum_all(double s) const
   {
-    double s = 0.0, all = 0.0;
-    const int n3 = 3 * atom->nlocal;
-    for (int i = 0; i < n3; i++) s += a[i] * b[i];
+    double all = 0.0;
     MPI_Allreduce(&s, &all, 1, MPI_DOUBLE, MPI_SUM, world);
     return all;
   }
 
-  // out = P^-1 in: the banded Cholesky solve of each chain (factors from factor_chains), in
-  // chain order; atoms outside the group (no chain) stay put. ywork holds BAND zeros ahead of
-  // the chain-ordered unknowns, so that every row reads BAND entries back (the factor is zero
-  // beyond its chain's start).
-  void precondition(const double *in, double *out)
+  double dot_local(const double *a, const double *b) const
   {
-    const int nlocal = atom->nlocal;
-    double *y = ywork.data() + BAND;
-    const size_t natoms = chain_atoms.size();
-    for (size_t m = 0; m < natoms; m++) {
-      const double *src = &in[3 * chain_atoms[m]];
-      y[3 * m] = src[0];
-      y[3 * m + 1] = src[1];
-      y[3 * m + 2] = src[2];
-    }
-    const int nrow = 3 * (int) natoms;
+    double s = 0.0;
+    const int n3 = 3 * atom->nlocal;
+    for (int i = 0; i < n3; i++) s += a[i] * b[i];
+    return sum_all(s);
+  }
+
+  // y = L^-T L^-1 y on rows r0..r1 (one chain, or all chains at once: the factor is zero across
+  // chain starts). Reads and writes up to BAND rows before r0 (with zero weights): ywork holds
+  // BAND zeros ahead of the chain-ordered unknowns.
+  void chain_solve(double *y, int r0, int r1) const
+  {
     // forward: L y = in (row r holds L_{r,r-o} at o = 1..BAND and 1/L_rr at o = 0)
-    for (int r = 0; r < nrow; r++) {
+    for (int r = r0; r < r1; r++) {
       const double *Lr = &band[(size_t) BW1 * r];
       // the nearest (newest) unknown last: the rest of the sum does not wait for it
       double s = y[r];
@@ -676,11 +712,94 @@ class FixFibreImplicit : public Fix {
       y[r] = s * Lr[0];
     }
     // backward: L^T x = y, by columns of L^T (= the rows of L, contiguous)
-    for (int r = nrow - 1; r >= 0; r--) {
+    for (int r = r1 - 1; r >= r0; r--) {
       const double *Lr = &band[(size_t) BW1 * r];
       const double xr = y[r] * Lr[0];
       y[r] = xr;
       for (int o = 1; o <= BAND; o++) y[r - o] -= Lr[o] * xr;
+    }
+  }
+
+  // one coupling record's product: dst[to] += SIGN ht (hf . src[from]) (two slots a side,
+  // offsets 3 x position)
+  template <int SIGN>
+  static void couple(const int *from, const double *hf, const int *to, const double *ht, const double *src,
+                     double *dst)
+  {
+    const double *s0 = &src[from[0]], *s1 = &src[from[1]];
+    const double s = SIGN * (hf[0] * s0[0] + hf[1] * s0[1] + hf[2] * s0[2] + hf[3] * s1[0] + hf[4] * s1[1] + hf[5] * s1[2]);
+    double *d0 = &dst[to[0]], *d1 = &dst[to[1]];
+    for (int k = 0; k < 3; k++) {
+      d0[k] += s * ht[k];
+      d1[k] += s * ht[3 + k];
+    }
+  }
+
+  // out = P^-1 in, in chain order; atoms outside the group (no chain) stay put.
+  // jacobi: the chains' own solves, P = D (the chains' banded blocks).
+  // sgs: the symmetric block Gauss-Seidel sweep with the chains as blocks, P = (D + L) D^-1 (D + L^T),
+  // L the contacts between chains of this rank below the diagonal: a forward sweep
+  // y_c = D_c^-1 (in_c - sum_{c' < c} A_cc' y_c'), then a backward one
+  // x_c = D_c^-1 (in_c - sum_{c' < c} A_cc' y_c' - sum_{c' > c} A_cc' x_c'). P is symmetric positive
+  // definite for any SPD D, as CG requires; what it leaves out (contacts to other ranks' atoms,
+  // a chain's contacts with itself beyond its band) is left to the iteration, as in jacobi.
+  void precondition(const double *in, double *out, double *aout = nullptr)
+  {
+    double *y = ywork.data() + BAND;
+    const size_t natoms = chain_atoms.size();
+    const int nrow = 3 * (int) natoms;
+    double *w = sweep ? wwork.data() : y;
+    for (size_t m = 0; m < natoms; m++) {
+      const double *src = &in[3 * chain_atoms[m]];
+      w[3 * m] = src[0];
+      w[3 * m + 1] = src[1];
+      w[3 * m + 2] = src[2];
+    }
+    if (!sweep) chain_solve(y, 0, nrow);
+    else {
+      // w: the right-hand side of each chain less the couplings to the chains solved so far
+      const int nchain = (int) chain_start.size() - 1;
+      auto solve_chain = [&](int c) {
+        const int r0 = 3 * chain_start[c], r1 = 3 * chain_start[c + 1];
+        std::copy(w + r0, w + r1, y + r0);
+        chain_solve(y, r0, r1);
+      };
+      // w_Q -= A_QP y_P after chain P's forward solve; w_P -= A_PQ x_Q before its backward one
+      // (the chains above it are final then)
+      for (int c = 0; c < nchain; c++) {
+        solve_chain(c);
+        for (int l = cpl_start[c]; l < cpl_start[c + 1]; l++) {
+          const Coupling &cp = couplings[l];
+          couple<-1>(cp.lo, cp.hl, cp.up, cp.hu, y, w);
+        }
+      }
+      // A x = (D + L^T) x + L x + R x, and (D + L^T) x is the forward sweep's w: keep it, and
+      // gather L x (lz) in the backward sweep once each chain is final, then a chain's own
+      // contacts beyond its band
+      if (aout) {
+        std::copy(w, w + nrow, wf.begin());
+        std::fill(lz.begin(), lz.end(), 0.0);
+      }
+      for (int c = nchain - 1; c >= 0; c--) {
+        for (int l = cpl_start[c]; l < cpl_start[c + 1]; l++) {
+          const Coupling &cp = couplings[l];
+          couple<-1>(cp.up, cp.hu, cp.lo, cp.hl, y, w);
+        }
+        solve_chain(c);
+        if (aout)
+          for (int l = cpl_start[c]; l < cpl_start[c + 1]; l++) {
+            const Coupling &cp = couplings[l];
+            couple<1>(cp.lo, cp.hl, cp.up, cp.hu, y, lz.data());
+          }
+      }
+      if (aout)
+        for (const ContactPair &cp : chain_contacts) {
+          const double sa = cp.kk * dot3(cp.n, &y[cp.b]), sb = cp.kk * dot3(cp.n, &y[cp.a]);
+          for (int k = 0; k < 3; k++) {
+            lz[cp.a + k] += sa * cp.n[k];
+            lz[cp.b + k] += sb * cp.n[k];
+          }
+        }
     }
     for (size_t m = 0; m < natoms; m++) {
       double *dst = &out[3 * chain_atoms[m]];
@@ -688,8 +807,26 @@ class FixFibreImplicit : public Fix {
       dst[1] = y[3 * m + 1];
       dst[2] = y[3 * m + 2];
     }
+    for (int i : loose) out[3 * i] = out[3 * i + 1] = out[3 * i + 2] = 0.0;
+    if (!aout) return;
+    for (size_t m = 0; m < natoms; m++) {
+      double *dst = &aout[3 * chain_atoms[m]];
+      for (int k = 0; k < 3; k++) dst[k] = wf[3 * m + k] + lz[3 * m + k];
+    }
+    for (int i : loose) aout[3 * i] = aout[3 * i + 1] = aout[3 * i + 2] = 0.0;
+    if (!any_rest) return;
+    // + dt J_rest out, through the ghosts (every rank takes part: any_rest is global)
+    const int nlocal = atom->nlocal;
+    std::copy(out, out + 3 * (size_t) nlocal, tv.begin());
+    forward(tv.data());
+    std::fill(rv.begin(), rv.end(), 0.0);
+    apply_rest(tv.data(), rv.data());
+    reverse(rv.data());
+    const double dt = update->dt;
+    int *mask = atom->mask;
     for (int i = 0; i < nlocal; i++)
-      if (chain_pos[i] < 0) out[3 * i] = out[3 * i + 1] = out[3 * i + 2] = 0.0;
+      if (mask[i] & groupbit)
+        for (int k = 0; k < 3; k++) aout[3 * i + k] += dt * rv[3 * i + k];
   }
 
   static void mat3mul(const double *a, const double *b, double *out)
@@ -739,6 +876,9 @@ class FixFibreImplicit : public Fix {
       }
     }
     chain_start.push_back((int) chain_atoms.size());
+    loose.clear();
+    for (int i = 0; i < nlocal; i++)
+      if (chain_pos[i] < 0) loose.push_back(i);
     chain_of.assign(chain_atoms.size(), 0);
     for (size_t c = 0; c + 1 < chain_start.size(); c++)
       for (int m = chain_start[c]; m < chain_start[c + 1]; m++) chain_of[m] = (int) c;
@@ -769,17 +909,29 @@ class FixFibreImplicit : public Fix {
           chain_of[chain_pos[a]] == chain_of[chain_pos[b]] && std::abs(chain_pos[a] - chain_pos[b]) <= 2 &&
           chain_pos[a] != chain_pos[b];
     };
-    for (const BondLink &b : bonds) {
+    rest_bonds.clear();
+    rest_joints.clear();
+    rest_contacts.clear();
+    chain_contacts.clear();
+    for (size_t n = 0; n < bonds.size(); n++) {
+      const BondLink &b = bonds[n];
       const int i = owned(b.i), j = owned(b.j);
-      if (!in_chain(i, j)) continue;
+      if (!in_chain(i, j)) {
+        rest_bonds.push_back((int) n);
+        continue;
+      }
       double B[9];
       bond_matrix(b, B);
       for (int k = 0; k < 9; k++) B[k] = -B[k];    // the (i, j) block
       add_block(chain_pos[i], chain_pos[j], B);
     }
-    for (const JointLink &jl : joints) {
+    for (size_t n = 0; n < joints.size(); n++) {
+      const JointLink &jl = joints[n];
       const int i = owned(jl.i), j = owned(jl.j), k = owned(jl.k);
-      if (!in_chain(i, j) || !in_chain(j, k) || !in_chain(i, k)) continue;
+      if (!in_chain(i, j) || !in_chain(j, k) || !in_chain(i, k)) {
+        rest_joints.push_back((int) n);
+        continue;
+      }
       // (i,j) = -K Pa (Pa + Pb), (j,k) = -K (Pa + Pb) Pb, (i,k) = K Pa Pb (joint_projectors)
       double Pa[9], Pb[9], S[9], B[9];
       joint_projectors(jl, Pa, Pb);
@@ -794,6 +946,7 @@ class FixFibreImplicit : public Fix {
       for (int k = 0; k < 9; k++) B[k] *= kbend;
       add_block(chain_pos[i], chain_pos[k], B);
     }
+    contact_couplings(owned, add_block);
     // banded Cholesky in place, chain by chain (SPD: zeta > 0 and every term is PSD)
     for (size_t c = 0; c + 1 < chain_start.size(); c++) {
       const int r0 = 3 * chain_start[c], r1 = 3 * chain_start[c + 1];
@@ -814,8 +967,161 @@ class FixFibreImplicit : public Fix {
     }
   }
 
-  // q = (zeta I + dt J) v for owned atoms (v must be current on ghosts)
-  void apply_A(double *v, double *out)
+  // The contacts' share of the preconditioner: a contact's couplings between beads of one chain
+  // up to two apart go into the chain's band (with sgs and jacobi alike; a contact between
+  // pieces of one fibre, or the two beads of one piece, couple there); those between chains of
+  // this rank become the sweep's records (sgs). `owned` maps a slot to its owned atom (-1: none
+  // here), add_block(mr, mc, B) adds dt B to the band.
+  template <class Owned, class AddBlock> void contact_couplings(Owned owned, AddBlock add_block)
+  {
+    couplings.clear();
+    cpl_chain.clear();
+    const int nchain = (int) chain_start.size() - 1;
+    const int spare = (int) chain_atoms.size();
+    if (jac)
+      for (const FibreContactLink &lk : jac->links) {
+        int pos[4], ch[4], own[4];
+        for (int m = 0; m < 4; m++) {
+          const int o = own[m] = lk.a[m] >= 0 ? owned(lk.a[m]) : -1;
+          pos[m] = o >= 0 ? chain_pos[o] : -1;
+          ch[m] = pos[m] >= 0 ? chain_of[pos[m]] : -1;
+        }
+        for (int m = 0; m < 4; m++)
+          for (int n = m + 1; n < 4; n++) {
+            if (lk.a[m] < 0 || lk.a[n] < 0) continue;
+            const bool band_pair = ch[m] >= 0 && ch[m] == ch[n] && pos[m] != pos[n] && std::abs(pos[m] - pos[n]) <= 2;
+            // between two chains of this rank: the sweep's records (sgs) or the iteration's
+            // (jacobi); else, within a chain beyond its band: applied in chain order; with an atom
+            // outside the group: nothing (its displacement is zero, its row unused); with another
+            // rank's atom: through the ghosts
+            if (!band_pair && !(ch[m] >= 0 && ch[n] >= 0 && ch[m] != ch[n])) {
+              const double kk = lk.k * lk.c[m] * lk.c[n];
+              if (ch[m] >= 0 && ch[n] >= 0) {
+                ContactPair cp = {3 * pos[m], 3 * pos[n], update->dt * kk, {lk.n[0], lk.n[1], lk.n[2]}};
+                chain_contacts.push_back(cp);
+              } else if (!((own[m] >= 0 && ch[m] < 0) || (own[n] >= 0 && ch[n] < 0))) {
+                ContactPair cp = {lk.a[m], lk.a[n], kk, {lk.n[0], lk.n[1], lk.n[2]}};
+                rest_contacts.push_back(cp);
+              }
+            }
+            if (!band_pair) continue;
+            double B[9];
+            for (int a = 0; a < 3; a++)
+              for (int b = 0; b < 3; b++) B[3 * a + b] = lk.k * lk.c[m] * lk.c[n] * lk.n[a] * lk.n[b];
+            add_block(pos[m], pos[n], B);
+          }
+        if (!sweep) continue;
+        const double root = sqrt(update->dt * (lk.k > 0.0 ? lk.k : 0.0));
+        // the records A_QP of slots ls (chain P) and us (chain Q > P), two slots a side each
+        auto emit = [&](const int *ls, int nl, const int *us, int nu) {
+          for (int l0 = 0; l0 < nl; l0 += 2)
+            for (int u0 = 0; u0 < nu; u0 += 2) {
+              Coupling cp;
+              for (int t = 0; t < 2; t++) {
+                const bool hl = l0 + t < nl, hu = u0 + t < nu;
+                const int el = hl ? ls[l0 + t] : 0, eu = hu ? us[u0 + t] : 0;
+                cp.lo[t] = 3 * (hl ? pos[el] : spare);
+                cp.up[t] = 3 * (hu ? pos[eu] : spare);
+                for (int k = 0; k < 3; k++) {
+                  cp.hl[3 * t + k] = hl ? root * lk.c[el] * lk.n[k] : 0.0;
+                  cp.hu[3 * t + k] = hu ? root * lk.c[eu] * lk.n[k] : 0.0;
+                }
+              }
+              couplings.push_back(cp);
+              cpl_chain.push_back(ch[ls[0]]);
+            }
+        };
+        if (ch[0] >= 0 && ch[2] >= 0 && ch[0] != ch[2] && (ch[1] == ch[0] || ch[1] < 0) &&
+            (ch[3] == ch[2] || ch[3] < 0)) {
+          // two pieces on two chains (the rule)
+          int a[2] = {0, 1}, b[2] = {2, 3};
+          const int na = ch[1] < 0 ? 1 : 2, nb = ch[3] < 0 ? 1 : 2;
+          if (ch[0] < ch[2]) emit(a, na, b, nb);
+          else emit(b, nb, a, na);
+          continue;
+        }
+        // else every pair of distinct chains P < Q among the slots (cut chains), once
+        for (int m = 0; m < 4; m++)
+          for (int n = 0; n < 4; n++) {
+            if (ch[m] < 0 || ch[n] <= ch[m]) continue;
+            bool first = true;    // at its first slot of P and first slot of Q
+            for (int e = 0; e < m && first; e++) first = ch[e] != ch[m];
+            for (int e = 0; e < n && first; e++) first = ch[e] != ch[n];
+            if (!first) continue;
+            int ls[4], us[4], nl = 0, nu = 0;
+            for (int e = 0; e < 4; e++) {
+              if (ch[e] == ch[m]) ls[nl++] = e;
+              if (ch[e] == ch[n]) us[nu++] = e;
+            }
+            emit(ls, nl, us, nu);
+          }
+      }
+    // by their lower chain P (a counting sort)
+    cpl_start.assign(nchain + 1, 0);
+    for (int c : cpl_chain) cpl_start[c + 1]++;
+    for (int c = 0; c < nchain; c++) cpl_start[c + 1] += cpl_start[c];
+    sorted.resize(couplings.size());
+    std::vector<int> fill(cpl_start.begin(), cpl_start.end() - 1);
+    for (size_t l = 0; l < couplings.size(); l++) sorted[fill[cpl_chain[l]]++] = couplings[l];
+    couplings.swap(sorted);
+    int any = !(rest_bonds.empty() && rest_joints.empty() && rest_contacts.empty()), all = 0;
+    MPI_Allreduce(&any, &all, 1, MPI_INT, MPI_MAX, world);
+    any_rest = all;
+  }
+
+  // y += J_rest v: the couplings of J that neither the chains' bands nor the sweep's records
+  // hold (v current on ghosts; y on owned and ghost atoms)
+  void apply_rest(const double *v, double *y) const
+  {
+    for (int n : rest_bonds) {
+      const BondLink &b = bonds[n];
+      // the off-diagonal blocks -M: y_i -= M v_j, y_j -= M v_i
+      double vi[3], vj[3];
+      for (int k = 0; k < 3; k++) {
+        vi[k] = -v[3 * b.j + k];
+        vj[k] = v[3 * b.i + k];
+      }
+      const double ei = dot3(b.e, vi), ej = dot3(b.e, vj);
+      for (int k = 0; k < 3; k++) {
+        y[3 * b.i + k] += b.s * (ei * b.e[k] + b.c * (vi[k] - ei * b.e[k]));
+        y[3 * b.j + k] -= b.s * (ej * b.e[k] + b.c * (vj[k] - ej * b.e[k]));
+      }
+    }
+    for (int n : rest_joints) {
+      // the whole joint less its diagonal blocks K Pa Pa, K (Pa + Pb)^2, K Pb Pb
+      const JointLink &jl = joints[n];
+      const double *vi = &v[3 * jl.i], *vj = &v[3 * jl.j], *vk = &v[3 * jl.k];
+      double da[3] = {vj[0] - vi[0], vj[1] - vi[1], vj[2] - vi[2]};
+      double db[3] = {vk[0] - vj[0], vk[1] - vj[1], vk[2] - vj[2]};
+      joint_response(jl, da, db, y);
+      double t[3], u[3], w[3], a[3], b[3];
+      proj(jl.ta, jl.ia, vi, t);
+      proj(jl.ta, jl.ia, t, u);
+      proj(jl.tb, jl.ib, vk, t);
+      proj(jl.tb, jl.ib, t, w);
+      proj(jl.ta, jl.ia, vj, a);
+      proj(jl.tb, jl.ib, vj, b);
+      for (int k = 0; k < 3; k++) t[k] = a[k] + b[k];
+      proj(jl.ta, jl.ia, t, a);
+      proj(jl.tb, jl.ib, t, b);
+      for (int k = 0; k < 3; k++) {
+        y[3 * jl.i + k] -= kbend * u[k];
+        y[3 * jl.k + k] -= kbend * w[k];
+        y[3 * jl.j + k] -= kbend * (a[k] + b[k]);
+      }
+    }
+    for (const ContactPair &cp : rest_contacts) {
+      const double sa = cp.kk * dot3(cp.n, &v[3 * cp.b]), sb = cp.kk * dot3(cp.n, &v[3 * cp.a]);
+      for (int k = 0; k < 3; k++) {
+        y[3 * cp.a + k] += sa * cp.n[k];
+        y[3 * cp.b + k] += sb * cp.n[k];
+      }
+    }
+  }
+
+  // q = (zeta I + dt J) v for owned atoms (v must be current on ghosts); returns v . q over this
+  // rank's atoms
+  double apply_A(double *v, double *out)
   {
     const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
     const double dt = update->dt;
@@ -823,9 +1129,16 @@ class FixFibreImplicit : public Fix {
     apply_J(v, out);
     reverse(out);
     int *mask = atom->mask;
-    for (int i = 0; i < nlocal; i++)
-      for (int k = 0; k < 3; k++)
-        out[3 * i + k] = (mask[i] & groupbit) ? zeta * v[3 * i + k] + dt * out[3 * i + k] : 0.0;
+    double vq = 0.0;
+    for (int i = 0; i < nlocal; i++) {
+      const bool in = mask[i] & groupbit;
+      for (int k = 0; k < 3; k++) {
+        const double a = in ? zeta * v[3 * i + k] + dt * out[3 * i + k] : 0.0;
+        out[3 * i + k] = a;
+        vq += v[3 * i + k] * a;
+      }
+    }
+    return vq;
   }
 
   // --- the step ----------------------------------------------------------------------------
@@ -842,6 +1155,11 @@ class FixFibreImplicit : public Fix {
     comm->reverse_comm(this, 9);
     comm_mode = COMM_VEC;
     factor_chains(diag.data());
+    if (sweep && any_rest) {
+      const size_t n3 = 3 * (size_t) nall;
+      tv.assign(n3 + 3, 0.0);
+      rv.assign(n3 + 3, 0.0);
+    }
   }
 
   void solve()
@@ -849,9 +1167,18 @@ class FixFibreImplicit : public Fix {
     const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
     const size_t n3 = 3 * (size_t) nall;
     const double dt = update->dt;
-    // one spare entry past the ghosts: the target of unused contact slots (kept zero in v)
-    for (auto *vec : {&sol, &r, &z, &p, &q}) vec->assign(n3 + 3, 0.0);
-    ywork.assign(3 * (size_t) nlocal + BAND, 0.0);
+    // one spare entry past the ghosts: the target of unused contact slots (kept zero in v); z
+    // lives on owned atoms only, and so does p with the sweep (no product with A in the iteration)
+    for (auto *vec : {&sol, &r, &q}) vec->assign(n3 + 3, 0.0);
+    z.assign(3 * (size_t) nlocal, 0.0);
+    p.assign(sweep ? 3 * (size_t) nlocal : n3 + 3, 0.0);
+    ywork.assign(3 * (size_t) nlocal + BAND + 3, 0.0);    // + the sweep's zero spare
+    wwork.assign(3 * (size_t) nlocal + 3, 0.0);
+    if (sweep) {
+      az.assign(3 * (size_t) nlocal, 0.0);
+      wf.assign(3 * (size_t) nlocal + 3, 0.0);
+      lz.assign(3 * (size_t) nlocal + 3, 0.0);
+    }
     links();
     prepare_matrix(nall);
 
@@ -900,29 +1227,47 @@ class FixFibreImplicit : public Fix {
   int pcg(double bnorm, double &res, double stop)
   {
     const int nlocal = atom->nlocal;
-    res = sqrt(dot_local(r.data(), r.data())) / bnorm;
-    if (res <= stop) return 0;    // the warm start may already solve it: at rest, or nothing changed
-    precondition(r.data(), z.data());
-    std::copy(z.begin(), z.begin() + 3 * nlocal, p.begin());
-    double rz = dot_local(r.data(), z.data());
     int it;
-    for (it = 1; it <= maxiter; it++) {
-      forward(p.data());
-      apply_A(p.data(), q.data());
-      const double pq = dot_local(p.data(), q.data());
+    res = sqrt(dot_local(r.data(), r.data())) / bnorm;
+    // with the sweep, A z comes out of the preconditioner (az) and q = A p follows p's
+    // recurrence, q = A z + beta q: no product with A in the iteration
+    double *azp = sweep ? az.data() : nullptr;
+    precondition(r.data(), z.data(), azp);
+    std::copy(z.begin(), z.begin() + 3 * nlocal, p.begin());
+    if (sweep) std::copy(az.begin(), az.begin() + 3 * nlocal, q.begin());
+    double rz = dot_local(r.data(), z.data());
+    double pq_swept = sweep ? dot_local(p.data(), q.data()) : 0.0;
+    // (the warm start may already solve it: at rest, or when nothing changed)
+    for (it = res <= stop ? 0 : 1; it >= 1 && it <= maxiter; it++) {
+      double pq = pq_swept;
+      if (!sweep) {
+        forward(p.data());
+        pq = sum_all(apply_A(p.data(), q.data()));
+      }
       if (!(pq > 0.0)) break;    // exhausted (A is positive definite on the group)
       const double alpha = rz / pq;
+      double rr = 0.0;
       for (int i = 0; i < 3 * nlocal; i++) {
         sol[i] += alpha * p[i];
         r[i] -= alpha * q[i];
+        rr += r[i] * r[i];
       }
-      res = sqrt(dot_local(r.data(), r.data())) / bnorm;
+      res = sqrt(sum_all(rr)) / bnorm;
       if (res <= stop) break;
-      precondition(r.data(), z.data());
+      precondition(r.data(), z.data(), azp);
       const double rz_new = dot_local(r.data(), z.data());
       const double beta = rz_new / rz;
       rz = rz_new;
-      for (int i = 0; i < 3 * nlocal; i++) p[i] = z[i] + beta * p[i];
+      if (sweep) {
+        double pq_local = 0.0;
+        for (int i = 0; i < 3 * nlocal; i++) {
+          p[i] = z[i] + beta * p[i];
+          q[i] = az[i] + beta * q[i];
+          pq_local += p[i] * q[i];
+        }
+        pq_swept = sum_all(pq_local);
+      } else
+        for (int i = 0; i < 3 * nlocal; i++) p[i] = z[i] + beta * p[i];
     }
     if (it > maxiter) {
       if (!std::isfinite(res))
@@ -938,8 +1283,8 @@ class FixFibreImplicit : public Fix {
   // Newton iterations on the contact forces. The linear step takes each contact's normal force
   // as f(s0) - k (s - s0) of its distance s at the end of the step; the law is exponential
   // (convex), so a pair that the step closes by more than its decay length D/(2B) meets a much
-  // larger force than the line says, and a large step drives it into contact (measured in the
-  // paper cell: 1.05 D at 4.8e-4 s where small steps keep 1.24 D). Each iteration evaluates the
+  // larger force than the line says, and a large step drives it past its balance or through its
+  // partner (tested: a crossing pressed shut at 1e-3 s). Each iteration evaluates the
   // law at every contact's new distance s = n.(del + C sol) + dt n.(M del) (normal and lever
   // weights kept), re-linearises there and solves the correction with the same CG: the rest
   // of the system is linear already. It stops when every contact's force is within newton_tol
