@@ -23,6 +23,9 @@ BENCHMARKS = {
                                 "buckling, dense-cell lengths over seeds) per integrator and time step"),
     "tolerance": ("solver_tolerance.py", "the implicit solve's error per tolerance against the time step's own, "
                                          "in the paper cell"),
+    "contacts": ("contact_accuracy.py", "closest approaches and pair forces at large implicit steps, with and without "
+                                        "the contact iterations, against a small step, in the paper cell"),
+    "settle": ("settle_start.py", "the paper cell's packed start at a large step, settled at rest first and not"),
 }
 
 

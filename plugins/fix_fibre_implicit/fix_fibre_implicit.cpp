@@ -28,8 +28,8 @@
 // couplings of the chain's own bonds, joints and contacts, one and two beads apart, factorised
 // by a banded Cholesky (lower bandwidth 8 in the chain's 3n unknowns, O(n) per chain). A chain
 // runs on through periodic images (a ghost image stands for its owned atom) and is cut only
-// where a bond crosses to another rank. `precondition jacobi` solves the chains alone (P = D);
-// `precondition sgs` (default) adds a symmetric block Gauss-Seidel sweep over the chains of a
+// where a bond crosses to another rank. `precondition jacobi` (default) solves the chains alone
+// (P = D); `precondition sgs` adds a symmetric block Gauss-Seidel sweep over the chains of a
 // rank, P = (D + L) D^-1 (D + L^T) with L the contacts between them (about half the iterations
 // in the paper cell); contacts to other ranks' atoms stay with the iteration, so that P is
 // symmetric positive definite and MPI runs the same code. A free fibre's step is solved in one
@@ -422,7 +422,7 @@ class FixFibreImplicit : public Fix {
   std::vector<ContactPair> chain_contacts;    // within one chain beyond its band: chain-order offsets 3 pos, kk with dt
   bool any_rest = false;    // on any rank
   std::vector<double> az, tv, rv, wf, lz;
-  bool sweep = true;
+  bool sweep = false;
   std::vector<Coupling> couplings, sorted;    // (sorted: the sort's buffer, kept between steps)
   std::vector<int> cpl_start, cpl_chain;
   std::vector<tagint> prev_tag;    // the last step's displacement by atom ID (warm start)

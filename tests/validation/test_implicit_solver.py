@@ -1,6 +1,6 @@
-"""The implicit step's preconditioner (fix fibre/implicit ``precondition sgs``, the default: a
+"""The implicit step's optional preconditioner (fix fibre/implicit ``precondition sgs``: a
 symmetric block Gauss-Seidel sweep over the chains) in a dense cell full of contacts, against
-the chains' own solves (``precondition jacobi``, the earlier preconditioner) converged far past the
+the chains' own solves (``precondition jacobi``, the default) converged far past the
 step's tolerance: the same displacement, and fewer iterations.
 
 A preconditioner that is not symmetric positive definite breaks conjugate gradients (no
