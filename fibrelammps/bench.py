@@ -25,6 +25,8 @@ BENCHMARKS = {
                                          "in the paper cell"),
     "contacts": ("contact_accuracy.py", "closest approaches and pair forces at large implicit steps, with and without "
                                         "the contact iterations, against a small step, in the paper cell"),
+    "levers": ("engine_levers.py", "each lever of the implicit engine side by side with an earlier commit's engine, "
+                                   "in the paper cell"),
     "settle": ("settle_start.py", "the paper cell's packed start at a large step, settled at rest first and not"),
 }
 

@@ -88,8 +88,9 @@ def settle_plan(cfg, model) -> dict:
     if v["numerics.settle_time"] == "auto":
         # (fibres of one or two segments have no joint to let go)
         jointed = model.n_segments >= 3
+        implicit = v["numerics.integrator"] == "implicit"  # the explicit step stays as it was
         time = (15.0 * model.bending.kink_relaxation_time(zeta)
-                if model.dt > dt_s and jointed and not python_fix else 0.0)
+                if implicit and model.dt > dt_s and jointed and not python_fix else 0.0)
     else:
         time = to_model(v["numerics.settle_time"])
         if time > 0 and python_fix:

@@ -17,8 +17,10 @@ from fibrelammps.analysis.dump import read_dump
 
 # the dense cell of test_implicit.py (60 fibres of 0.6 mm) at the smallest paper A, from its
 # packed start: contacts everywhere
+# (unsettled, and the linearised step alone: the contact iterations' threshold would make the
+# compared steps depend on the solve's path)
 DENSE = dict(fibres__count=60, fibres__length="0.6 mm", contact__A="250 mN", numerics__integrator="implicit",
-             run__seed=7)
+             run__seed=7, numerics__settle_time="0 s", numerics__contact_newton=0)
 
 
 def _run(tmp_path, name, precondition, tol, steps, dt="2.5e-4 s"):
