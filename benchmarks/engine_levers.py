@@ -55,7 +55,7 @@ def earlier_tree(commit: str, work: Path) -> Path:
     (tree / "fibrelammps" / "_plugins").symlink_to(tree / "plugins")
     env = {**os.environ, "PYTHONPATH": str(tree)}
     subprocess.run([sys.executable, "-m", "fibrelammps.cli", "build-plugins"], env=env, check=True,
-                   capture_output=True)
+                   capture_output=True, cwd=tree)
     return tree
 
 
@@ -64,8 +64,10 @@ def time_variant(tree: Path, work: Path, dt: float, steps: int, ranks: int, over
     """ms per step and mean CG iterations of one variant."""
     work.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1"}
+    # (run from the variant's folder: `python -c` puts the working directory ahead of PYTHONPATH)
     subprocess.run([sys.executable, "-c", _RENDER, str(tree), str(work), f"{dt}", str(steps),
-                    ";".join(f"{k}={v}" for k, v in over.items()), fix_extra, str(state)], env=env, check=True)
+                    ";".join(f"{k}={v}" for k, v in over.items()), fix_extra, str(state)], env=env, check=True,
+                   cwd=work)
     cmd = [str(Path(sys.executable).with_name("lmp")), "-in", "in.m", "-log", "log.m", "-screen", "none"]
     if ranks > 1:
         cmd = [str(Path(sys.executable).with_name("mpirun")), "-np", str(ranks)] + cmd
