@@ -42,9 +42,12 @@ def main(argv=None):
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="fl-settle-"))
     print("# The packed start of the paper cell at a large step, settled and not\n")
+    from fibrelammps.config import SCHEMA
+
     print(f"configs/paper_cell.toml (1000 x 2.5 mm, 30 wt%, A = 500 mN), implicit step {args.dt}, "
-          "contact iterations on (default); contacts.csv at every step. t = 0 is the state the clock "
-          "starts from: the packing itself, or the packing after settling at rest.\n")
+          f"numerics.contact_newton = {SCHEMA['numerics.contact_newton'].default} (the default); contacts.csv at "
+          "every step. t = 0 is the state the clock starts from: the packing itself, or the packing after "
+          "settling at rest.\n")
     for settle in ("auto", "0 s"):
         c, s = run_variant(work, args.dt, args.steps, settle)
         plan = s["settle"]
