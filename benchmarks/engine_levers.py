@@ -23,8 +23,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # the variants of this checkout: (label, config overrides, extra keywords of the fix)
 LEVERS = [
-    ("contact iterations on", {"numerics.contact_newton": "8"}, ""),
-    ("contact iterations off (the default)", {"numerics.contact_newton": "0"}, ""),
+    ("contact iterations on (the default)", {"numerics.contact_newton": "8"}, ""),
+    ("contact iterations off", {"numerics.contact_newton": "0"}, ""),
     ("sgs preconditioner, contact iterations off", {"numerics.contact_newton": "0"}, "precondition sgs"),
 ]
 

@@ -391,7 +391,7 @@ class FixFibreImplicit : public Fix {
  private:
   double zeta = 1.0, kbend = 0.0, tol = 1.0e-6;
   int maxiter = 500;
-  int newton_max = 0;          // contact Newton iterations per step (0: off, the default)
+  int newton_max = 8;          // contact Newton iterations per step (0: off)
   double newton_tol = 0.2;     // their stop: force error / max(F, A) per contact
   bigint newton_sum = 0, newton_steps = 0;
   std::vector<double> s_lin, k_lin, d_flow;    // per contact link: linearisation point, stiffness, d + dt n.(M del)
