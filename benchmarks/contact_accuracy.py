@@ -44,6 +44,7 @@ def run_variant(work: Path, state: Path, dt: float, newton: int, span: float, sa
     os.chdir(work)
     lmp = lammps(cmdargs=["-screen", "none", "-log", "none"])
     try:
+        sim.system.lmp = lmp  # the run's own readers of positions and box
         lmp.commands_string(setup)
         lmp.command(f"timestep {dt}")
         c = sim.scene.contact_parameters(sim.cfg, sim.model)
@@ -54,10 +55,8 @@ def run_variant(work: Path, state: Path, dt: float, newton: int, span: float, sa
             t0 = time.perf_counter()
             lmp.command(f"run {every} pre {'yes' if s == 0 else 'no'} post no")
             wall += time.perf_counter() - t0
-            x = np.ctypeslib.as_array(lmp.gather_atoms("x", 1, 3)).reshape(-1, 3).copy()
-            b = lmp.extract_box()
-            box = (b[1][0] - b[0][0], b[1][1] - b[0][1], b[1][2] - b[0][2], b[2], b[4], b[3])
-            rows.append(contact_census(x, sim.system.bonds, box, diameter=c["D"], A=c["A"], B=c["B"],
+            rows.append(contact_census(sim.system.positions(), sim.system.bonds, sim.system.box(),
+                                       diameter=c["D"], A=c["A"], B=c["B"],
                                        d_cut=c["d_cut"], zeta=sim.model.drag.zeta, ext=c["ext"],
                                        shift=c["shift"]))
         steps = float(lmp.extract_fix("drag", 0, 1, 5))
@@ -99,7 +98,9 @@ def main(argv=None):
     print("|" + "---|" * len(cols))
     for r in rows:
         print("| " + " | ".join(f"{r[c]:.4g}" if isinstance(r[c], float) else str(r[c]) for c in cols) + " |")
-    print(f"\nCommand: python benchmarks/contact_accuracy.py --state-s {args.state_s:g} --span-ms {args.span_ms:g}")
+    source = "--state sheared.data" if args.state else f"--state-s {args.state_s:g}"
+    print(f"\nCommand: python benchmarks/contact_accuracy.py {source} --span-ms {args.span_ms:g} "
+          f"--dt {' '.join(f'{d:g}' for d in args.dt)} --ref-dt {args.ref_dt:g}")
 
 
 if __name__ == "__main__":

@@ -92,8 +92,6 @@ class Simulation:
         self.topology = topology if topology is not None else self.scene.build(cfg, self.model, rng)
         # the scene's packed start settles at rest before t = 0; a given topology starts as given
         self.settle = self.model.extras.get("settle") if topology is None else None
-        if self.settle is not None and not self.settle["steps"]:
-            self.settle = None
         m = self.model
         self.system = FibreSystem(self.topology, m.rotational.c_r if m.rotational else 0.0)
         strengths = m.breakage.strengths(self.topology.n_atoms, rng)
@@ -448,7 +446,7 @@ class Simulation:
             "breakage_max_joint_angle_change_per_check_rad": 0.0,
             "contacts": None,
             "resumed_at_steps": self.resumed_at,
-            # the packed cell's settling at rest before t = 0 (couette; steps 0: none)
+            # the packed cell's settling at rest before t = 0 (couette; None: none)
             "settle": self.settle,
         }
         for op in self.operations:

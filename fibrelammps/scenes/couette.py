@@ -68,8 +68,9 @@ def check_cross_section(box: np.ndarray, fibre_length: float, n_min: int) -> Non
             f"{n_min} fibres of this length at this fraction, shorter fibres, or a cell.aspect with Ly, Lz >= L/2")
 
 
-def settle_plan(cfg, model) -> dict:
-    """How the packed cell relaxes at rest before the clock starts (``numerics.settle_*``).
+def settle_plan(cfg, model) -> dict | None:
+    """How the packed cell relaxes at rest before the clock starts (``numerics.settle_*``):
+    ``{"time_s", "dt_s", "steps"}``, or None when it does not.
 
     The packing bends joints up to ``fibres.max_joint_angle``; let go, such a joint moves its
     middle bead at 2 K alpha/(l zeta) (:meth:`~fibrelammps.physics.bending.Bending.release_speed`).
@@ -97,7 +98,9 @@ def settle_plan(cfg, model) -> dict:
             # its callback is attached after the set-up, where the settling runs
             raise ConfigError("numerics.settle_time: settling needs hydro.rotational_friction_fix = 'plugin' "
                               "(or hydro.rotational_friction = false)")
-    steps = int(math.ceil(time / dt_s - 1e-9)) if time > 0 else 0
+    if time <= 0:
+        return None
+    steps = int(math.ceil(time / dt_s - 1e-9))
     return {"time_s": steps * dt_s, "dt_s": dt_s, "steps": steps}
 
 

@@ -32,6 +32,12 @@ inline double fibre_affine_strain(const double H[3][3])
   return __builtin_sqrt(s);
 }
 
+// out = M d for a 3x3 matrix M (the flow across a separation d: du = M d)
+inline void fibre_affine_apply(const double M[3][3], const double *d, double *out)
+{
+  for (int r = 0; r < 3; r++) out[r] = M[r][0] * d[0] + M[r][1] * d[1] + M[r][2] * d[2];
+}
+
 // M = hdot h^-1, the velocity gradient of the affine flow (du = M dx); hdot = h_rate, hinv =
 // h_inv in LAMMPS' storage
 inline void fibre_affine_rate(const double *hr, const double *hi, double M[3][3])

@@ -394,7 +394,7 @@ class FixFibreImplicit : public Fix {
   int newton_max = 8;          // contact Newton iterations per step (0: off)
   double newton_tol = 0.2;     // their stop: force error / max(F, A) per contact
   bigint newton_sum = 0, newton_steps = 0;
-  std::vector<double> s_lin, k_lin, d_flow;    // per contact link: linearisation point, stiffness, d + dt n.(M del)
+  std::vector<double> s_lin, d_flow;    // per contact link: linearisation point, d + dt n.(M del)
   double *bond_k = nullptr, *bond_r0 = nullptr;
   FibreContactJacobian *jac = nullptr;
   std::vector<double> sol, r, z, p, q, diag, band, ywork, wwork;
@@ -635,9 +635,7 @@ class FixFibreImplicit : public Fix {
   {
     double M[3][3];
     fibre_affine_rate(domain->h_rate, domain->h_inv, M);
-    auto mul = [&](const double *d, double *out) {
-      for (int r = 0; r < 3; r++) out[r] = M[r][0] * d[0] + M[r][1] * d[1] + M[r][2] * d[2];
-    };
+    auto mul = [&](const double *d, double *out) { fibre_affine_apply(M, d, out); };
     double **x = atom->x;
     for (const BondLink &b : bonds) {
       double d[3] = {x[b.i][0] - x[b.j][0], x[b.i][1] - x[b.j][1], x[b.i][2] - x[b.j][2]}, du[3];
@@ -656,6 +654,7 @@ class FixFibreImplicit : public Fix {
     }
     if (jac)
       for (const FibreContactLink &lk : jac->links) {
+        if (!(lk.k > 0.0)) continue;    // geometry only
         double du[3];
         mul(lk.del, du);
         contact_response(lk, du, y);
@@ -980,6 +979,7 @@ class FixFibreImplicit : public Fix {
     const int spare = (int) chain_atoms.size();
     if (jac)
       for (const FibreContactLink &lk : jac->links) {
+        if (!(lk.k > 0.0)) continue;    // geometry only: no coupling
         int pos[4], ch[4], own[4];
         for (int m = 0; m < 4; m++) {
           const int o = own[m] = lk.a[m] >= 0 ? owned(lk.a[m]) : -1;
@@ -1011,7 +1011,7 @@ class FixFibreImplicit : public Fix {
             add_block(pos[m], pos[n], B);
           }
         if (!sweep) continue;
-        const double root = sqrt(update->dt * (lk.k > 0.0 ? lk.k : 0.0));
+        const double root = sqrt(update->dt * lk.k);
         // the records A_QP of slots ls (chain P) and us (chain Q > P), two slots a side each
         auto emit = [&](const int *ls, int nl, const int *us, int nu) {
           for (int l0 = 0; l0 < nl; l0 += 2)
@@ -1286,10 +1286,11 @@ class FixFibreImplicit : public Fix {
   // larger force than the line says, and a large step drives it past its balance or through its
   // partner (tested: a crossing pressed shut at 1e-3 s). Each iteration evaluates the
   // law at every contact's new distance s = n.(del + C sol) + dt n.(M del) (normal and lever
-  // weights kept), re-linearises there and solves the correction with the same CG: the rest
-  // of the system is linear already. It stops when every contact's force is within newton_tol
-  // of its line (relative to f, at least A: fainter contacts bend nothing); pairs listed beyond the cutoff (k = 0) join when the
-  // step brings them into range. Returns the CG iterations spent; newton = Newton iterations.
+  // weights kept), re-linearises there (the links' k becomes the tangent there) and solves the
+  // correction with the same CG: the rest of the system is linear already. It stops when every
+  // contact's force is within newton_tol of its line (relative to f, at least A: fainter
+  // contacts bend nothing); pairs listed beyond the cutoff (k = 0) join when the step brings
+  // them into range. Returns the CG iterations spent; newton = Newton iterations.
   int newton_contacts(double bnorm, double &res, int &newton)
   {
     const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
@@ -1298,15 +1299,13 @@ class FixFibreImplicit : public Fix {
     double M[3][3];
     fibre_affine_rate(domain->h_rate, domain->h_inv, M);
     s_lin.resize(nl);
-    k_lin.resize(nl);
     d_flow.resize(nl);
     for (size_t l = 0; l < nl; l++) {
       const FibreContactLink &lk = jac->links[l];
       double mdel[3];
-      for (int r0 = 0; r0 < 3; r0++) mdel[r0] = M[r0][0] * lk.del[0] + M[r0][1] * lk.del[1] + M[r0][2] * lk.del[2];
+      fibre_affine_apply(M, lk.del, mdel);
       s_lin[l] = dot3(lk.n, lk.del);
       d_flow[l] = s_lin[l] + dt * dot3(lk.n, mdel);
-      k_lin[l] = lk.k;
     }
     const double A = jac->A;
     int spent = 0;
@@ -1324,12 +1323,13 @@ class FixFibreImplicit : public Fix {
             for (int k = 0; k < 3; k++) cd[k] += lk.c[m] * sol[3 * lk.a[m] + k];
         const double s_new = d_flow[l] + dot3(lk.n, cd);
         const double f_new = jac->trial_force(s_new);
-        const double err = f_new - (jac->trial_force(s_lin[l]) - k_lin[l] * (s_new - s_lin[l]));
+        // (lk.k is the stiffness of the linearisation at s_lin: the pair style's, then ours)
+        const double err = f_new - (jac->trial_force(s_lin[l]) - lk.k * (s_new - s_lin[l]));
         const double scale = std::fabs(f_new) > A ? std::fabs(f_new) : A;
         if (std::fabs(err) > worst * scale) worst = std::fabs(err) / scale;
         // the next linearisation, and its right-hand side dt err g on the link's atoms
         s_lin[l] = s_new;
-        k_lin[l] = jac->trial_stiffness(s_new);
+        lk.k = jac->trial_stiffness(s_new);
         for (int m = 0; m < 4; m++)
           if (lk.a[m] >= 0)
             for (int k = 0; k < 3; k++) q[3 * lk.a[m] + k] += dt * err * lk.c[m] * lk.n[k];
@@ -1342,7 +1342,6 @@ class FixFibreImplicit : public Fix {
       for (int i = 0; i < nlocal; i++)
         if (mask[i] & groupbit)
           for (int k = 0; k < 3; k++) r[3 * i + k] += q[3 * i + k];
-      for (size_t l = 0; l < nl; l++) jac->links[l].k = k_lin[l];
       prepare_matrix(nall);
       // each correction is solved to the step's own tolerance: an inexact one (say to a tenth
       // of its residual) saves iterations but makes the point the next linearisation sits at
