@@ -916,7 +916,7 @@ class FixFibreImplicit : public Fix {
       const BondLink &b = bonds[n];
       const int i = owned(b.i), j = owned(b.j);
       if (!in_chain(i, j)) {
-        rest_bonds.push_back((int) n);
+        if (sweep) rest_bonds.push_back((int) n);    // (the sweep's only: jacobi applies J whole)
         continue;
       }
       double B[9];
@@ -928,7 +928,7 @@ class FixFibreImplicit : public Fix {
       const JointLink &jl = joints[n];
       const int i = owned(jl.i), j = owned(jl.j), k = owned(jl.k);
       if (!in_chain(i, j) || !in_chain(j, k) || !in_chain(i, k)) {
-        rest_joints.push_back((int) n);
+        if (sweep) rest_joints.push_back((int) n);
         continue;
       }
       // (i,j) = -K Pa (Pa + Pb), (j,k) = -K (Pa + Pb) Pb, (i,k) = K Pa Pb (joint_projectors)
@@ -994,7 +994,7 @@ class FixFibreImplicit : public Fix {
             // (jacobi); else, within a chain beyond its band: applied in chain order; with an atom
             // outside the group: nothing (its displacement is zero, its row unused); with another
             // rank's atom: through the ghosts
-            if (!band_pair && !(ch[m] >= 0 && ch[n] >= 0 && ch[m] != ch[n])) {
+            if (sweep && !band_pair && !(ch[m] >= 0 && ch[n] >= 0 && ch[m] != ch[n])) {
               const double kk = lk.k * lk.c[m] * lk.c[n];
               if (ch[m] >= 0 && ch[n] >= 0) {
                 ContactPair cp = {3 * pos[m], 3 * pos[n], update->dt * kk, {lk.n[0], lk.n[1], lk.n[2]}};
@@ -1064,8 +1064,9 @@ class FixFibreImplicit : public Fix {
     std::vector<int> fill(cpl_start.begin(), cpl_start.end() - 1);
     for (size_t l = 0; l < couplings.size(); l++) sorted[fill[cpl_chain[l]]++] = couplings[l];
     couplings.swap(sorted);
+    // (a global sum per set-up, which only the sweep needs)
     int any = !(rest_bonds.empty() && rest_joints.empty() && rest_contacts.empty()), all = 0;
-    MPI_Allreduce(&any, &all, 1, MPI_INT, MPI_MAX, world);
+    if (sweep) MPI_Allreduce(&any, &all, 1, MPI_INT, MPI_MAX, world);
     any_rest = all;
   }
 
