@@ -294,7 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--partition", help="slurm partition")
     sw.add_argument("--account", help="slurm account")
     sw.add_argument("--mem-gb", type=float, help="slurm memory per point (GB)")
-    sw.add_argument("--dry-run", action="store_true", help="slurm: write the job script and commands, submit nothing")
+    sw.add_argument("--dry-run", action="store_true", help="write the point commands (slurm: and the job script); run and submit nothing")
     sw.add_argument("--collect", action="store_true", help="run nothing; write the table of the complete points")
     sw.set_defaults(func=cmd_sweep)
     cp = sub.add_parser("compare", help="error metrics of a run or a sweep against an experiment's Ln, Lw")

@@ -161,6 +161,10 @@ def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str
     if todo and not collect_only:
         configs = sw.write_configs(sweep, root)
         pjobs = make_jobs(todo, configs, root, ranks, launcher)
+        if executor == "local" and dry_run:
+            (root / "commands.txt").write_text("".join(f"{shlex.join(j.argv)}\n" for j in pjobs))
+            say(f"dry run: the {len(pjobs)} point commands are in {root / 'commands.txt'}; nothing run")
+            return 0
         if executor == "local":
             t0 = time.time()
             try:

@@ -167,6 +167,17 @@ MPIRUN = Path(sys.executable).with_name("mpirun")
 
 
 @pytest.mark.skipif(not MPIRUN.exists() and not shutil.which("mpirun"), reason="no mpirun")
+def test_a_local_dry_run_writes_the_commands_and_runs_nothing(tmp_path, capsys):
+    f = tmp_path / "tiny.toml"
+    f.write_text(TINY)
+    out = tmp_path / "out"
+    assert main(["sweep", str(f), "--out", str(out), "--ranks", "2", "--dry-run"]) == 0
+    assert "nothing run" in capsys.readouterr().out
+    lines = (out / "commands.txt").read_text().splitlines()
+    assert len(lines) == 4 and all(" -n 2 " in c and " run " in c for c in lines)
+    assert not list(out.glob("couette-*")) and not (out / "logs").exists()
+
+
 def test_ranks_per_point_run_under_mpirun(tmp_path):
     f = tmp_path / "one.toml"
     f.write_text(TINY.replace("replicates = 2", "replicates = 1").replace('["300 um", "550 um"]', '["550 um"]')
