@@ -939,7 +939,17 @@ class PairFibreContact : public Pair {
   {
     const double pr = cut_bead + neighbor->skin;
     const double bx = x[i][0] - x[j][0], by = x[i][1] - x[j][1], bz = x[i][2] - x[j][2];
-    if (bx * bx + by * by + bz * bz < pr * pr)
+    if (!(bx * bx + by * by + bz * bz < pr * pr)) return;
+    const Piece &pj = pieces[j];
+    // the partner is there, but the piece is longer than l_max: a stretched bond, not a
+    // thin ghost shell (the remedy differs)
+    if (pj.kind != OWN_MISSING && is_segment(pj.kind))
+      error->one(FLERR,
+                 "pair fibre/contact: the bond of ghost atom {} is {:.6g} long, beyond l_max = {:.6g}: "
+                 "a bond stretched past l_max (the step or the load is too large for the bonds: "
+                 "lower the time step)",
+                 tag[j], 2.0 * pj.rad / pj.span, l_max);
+    else
       error->one(FLERR,
                  "pair fibre/contact: bonded partner of ghost atom {} not present; set "
                  "comm_modify cutoff >= 3*l_max + d_cut + skin = {:.8g}",

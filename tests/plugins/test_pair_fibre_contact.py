@@ -12,6 +12,7 @@ from __future__ import annotations
 import itertools
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -1373,6 +1374,20 @@ def test_error_bond_longer_than_l_max(tmp_path, plugin_so):
     msg = _error_of(tmp_path, plugin_so, sysm, lambda ls: ls, pair=pair_args(l_max=0.09), d_cut=2 * D,
                     comm=comm_cutoff(2 * D, 0.02, l_max=0.09) * 1.001)
     assert msg is not None and "l_max" in msg, msg
+
+
+@pytest.mark.parametrize("where", ["ortho", "tri"])
+def test_a_bond_stretched_past_l_max_is_named_as_such(tmp_path, plugin_so, where):
+    """A bond longer than l_max stops the run with its length, also where the style meets it
+    first as a ghost (the pair astride the periodic corner): not as a missing partner, whose
+    remedy (a wider ghost shell) would not help."""
+    box, origin = BOXES[where]
+    fibres, _ = geometry("crossing")
+    sysm = chains([f + origin for f in fibres], box)
+    msg = _error_of(tmp_path, plugin_so, sysm, lambda ls: ls, pair=pair_args(l_max=0.09), d_cut=2 * D,
+                    comm=comm_cutoff(2 * D, 0.02, l_max=0.09) * 1.001)
+    assert msg is not None and "l_max" in msg and "not present" not in msg, msg
+    assert re.search(r"has length 0\.1\d* > l_max|is 0\.1\d* long, beyond l_max", msg), msg
 
 
 def test_error_inconsistent_flags(tmp_path, plugin_so):
