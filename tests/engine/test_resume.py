@@ -90,9 +90,19 @@ def _kill_tree(p):
         time.sleep(0.05)
 
 
+def _wait_for_checkpoint(run, p, limit):
+    """Until the run has a checkpoint (its first, or the one it resumed from), it ended, or limit s."""
+    deadline = time.monotonic() + limit
+    ck = partial_dir(run) / ckpt.CURRENT
+    while time.monotonic() < deadline and p.poll() is None and not ck.exists():
+        time.sleep(0.02)
+
+
 def _kill_and_resume(tmp_path, name, seed, kills, ranks=1, cell=CELL):
-    """SIGKILL the run at seeded random moments, rerun the same command each time; the stdout of
-    every start."""
+    """SIGKILL the run at seeded random moments after it has a checkpoint, rerun the same command
+    each time; the stdout of every start. (The moments count from the checkpoint, not from the
+    start: on a loaded machine the set-up's share of the wall time varies, and a kill before the
+    first checkpoint restarts from scratch, which a continued run is not.)"""
     rng = random.Random(seed)
     ref = tmp_path / "ref"
     t0 = time.monotonic()
@@ -102,7 +112,8 @@ def _kill_and_resume(tmp_path, name, seed, kills, ranks=1, cell=CELL):
     for _ in range(kills):
         p = subprocess.Popen(_cli(tmp_path / name, *cell, ranks=ranks), cwd=tmp_path, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True, env=ENV, start_new_session=True)
-        time.sleep(rng.uniform(0.2, 0.55) * wall)
+        _wait_for_checkpoint(tmp_path / name, p, 2.0 * wall + 60.0)
+        time.sleep(rng.uniform(0.05, 0.3) * wall)
         _kill_tree(p)
         out, _ = p.communicate()
         said.append(out)
@@ -117,7 +128,7 @@ def _same_outputs(a, b):
 
 def test_killed_runs_resume_to_the_uninterrupted_result(tmp_path):
     ref, out, said = _kill_and_resume(tmp_path, "killed", seed=12, kills=4)
-    assert sum("continuing the interrupted run from its checkpoint" in s for s in said) >= 2
+    assert sum("continuing the interrupted run from its checkpoint" in s for s in said) >= 3
     assert len((ref / "breaks.csv").read_text().splitlines()) > 5  # joints did break
     _same_outputs(ref, out)  # byte for byte: no row lost or doubled, the same trajectory
     summary = json.loads((out / "summary.json").read_text())
