@@ -1,0 +1,140 @@
+"""The implicit step's time-step ladder on the paper's own cell, from a fresh packing, with
+breakage: which steps run, and how their breaks and lengths compare with the small step's.
+
+    .venv/bin/fibrelammps sweep studies/sweeps/implicit_timestep.toml --ranks 2 \
+        --out runs/paper/implicit_timestep
+    .venv/bin/python benchmarks/paper_cell_timestep.py runs/paper/implicit_timestep \
+        > runs/paper/implicit_timestep/timestep.md
+
+Reads every run of the sweep, complete or stopped (``*.unstable``): its step, seed, how far it
+got and why it stopped, the cumulative break count at fixed times, Ln and Lw at its last
+record, its wall time and CG iterations.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+TIMES_MS = [0.5, 1.0, 5.0, 14.0, 50.0, 100.0, 300.0, 490.0]
+
+
+def run_row(d: Path) -> dict:
+    cfg = tomllib.loads((d / "config.toml").read_text())
+    br = pd.read_csv(d / "breaks.csv")
+    ln = pd.read_csv(d / "lengths.csv")
+    if (d / "summary.json").exists():
+        s = json.loads((d / "summary.json").read_text())
+    else:  # still running, or left unfinished: what its outputs reached
+        s = {"status": "incomplete", "simulated_time_s": float(ln.time_s.iloc[-1]), "wall_time_s": float("nan"),
+             "implicit_solver": {"mean_iterations": float("nan")}, "messages": []}
+    t_end = float(s["simulated_time_s"])
+    row = {"dt_s": float(cfg["run"]["timestep"].split()[0]), "seed": cfg["run"]["seed"], "status": s["status"],
+           "reached_s": t_end}
+    for t in TIMES_MS:
+        # a stopped run has no count beyond where it stopped
+        row[f"breaks_by_{t:g}ms"] = int((br.time_s <= t * 1e-3 + 1e-12).sum()) if t * 1e-3 <= t_end + 1e-12 else None
+    q = br.radius_um.quantile([0.25, 0.5, 0.75]) if len(br) else pd.Series([np.nan] * 3)
+    row.update(break_radius_um_q25=round(float(q.iloc[0]), 1), break_radius_um_median=round(float(q.iloc[1]), 1),
+               break_radius_um_q75=round(float(q.iloc[2]), 1))
+    last = ln.iloc[-1]
+    row.update(Ln_mm_last=float(last.Ln_mm), Lw_mm_last=float(last.Lw_mm), last_record_s=float(last.time_s),
+               wall_s=round(float(s["wall_time_s"]), 1),
+               wall_per_simulated_s=round(float(s["wall_time_s"]) / t_end, 1) if t_end > 0 else None,
+               cg_iterations_per_step=round(s["implicit_solver"]["mean_iterations"], 1))
+    if s["status"] not in ("complete", "incomplete"):
+        # the run's own last word, in the sweep's log of that point
+        log = d.parent / "logs" / f"{d.name.removesuffix('.unstable')}.log"
+        said = [l for l in log.read_text().splitlines() if "run stopped" in l] if log.exists() else []
+        row["stopped_because"] = said[-1].removeprefix("fibrelammps: ")[:230] if said else s["status"]
+    return row
+
+
+def packing_joints(d: Path, radii_um=(200.0, 250.0, 300.0)) -> dict:
+    """Joint angles of a run's packed start (its topology.data, written before any step): the
+    percentiles, and for each critical radius the joints and fibres that start beyond l/R_c."""
+    cfg = tomllib.loads((d / "config.toml").read_text())
+    lines = (d / "topology.data").read_text().splitlines()
+    box = {}
+    for ln in lines[:40]:
+        for ax in "xyz":
+            if ln.endswith(f"{ax}lo {ax}hi"):
+                lo, hi = map(float, ln.split()[:2])
+                box[ax] = hi - lo
+    start = next(k for k, ln in enumerate(lines) if ln.startswith("Atoms")) + 2
+    rows = []
+    for ln in lines[start:]:
+        if not ln.strip():
+            break
+        rows.append([float(v) for v in ln.split()])
+    a = np.array(rows)
+    a = a[np.argsort(a[:, 0])]
+    # unwrapped by the image flags (the packed box is not tilted yet); chains by molecule, in tag order
+    x = a[:, 3:6] + a[:, 6:9] * np.array([box["x"], box["y"], box["z"]])
+    angles = []
+    for m in np.unique(a[:, 1]):
+        xs = x[a[:, 1] == m]
+        b = np.diff(xs, axis=0)
+        b /= np.linalg.norm(b, axis=1)[:, None]
+        angles.append(np.arccos(np.clip(np.sum(b[1:] * b[:-1], axis=1), -1.0, 1.0)))
+    value, unit = cfg["fibres"]["segment_length"].split()
+    l_seg = float(value) * {"um": 1.0, "mm": 1e3}[unit]  # um
+    out = {"seed": cfg["run"]["seed"], "joints": int(sum(len(g) for g in angles))}
+    allang = np.concatenate(angles)
+    for p in (50, 90, 99):
+        out[f"angle_p{p}_rad"] = round(float(np.percentile(allang, p)), 3)
+    out["angle_max_rad"] = round(float(allang.max()), 4)
+    for rc in radii_um:
+        lim = l_seg / rc
+        out[f"joints_beyond_l/R_c_{rc:g}um_%"] = round(100.0 * float(np.mean(allang > lim)), 1)
+        out[f"fibres_with_one_{rc:g}um"] = int(sum(bool(np.any(g > lim)) for g in angles))
+    return out
+
+
+def md_table(df: pd.DataFrame) -> str:
+    cols = list(df.columns)
+    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for _, r in df.iterrows():
+        out.append("| " + " | ".join("" if (v is None or (isinstance(v, float) and np.isnan(v))) else f"{v:g}"
+                                     if isinstance(v, float) else str(v) for v in (r[c] for c in cols)) + " |")
+    return "\n".join(out)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="table of the implicit_timestep sweep's runs")
+    ap.add_argument("sweep_dir", type=Path, help="the sweep's --out directory")
+    root = ap.parse_args(argv).sweep_dir
+    done = [d for d in sorted(root.glob("couette-*")) if (d / "summary.json").exists()]
+    names = {d.name.removesuffix(".unstable") for d in done}
+    # runs not finalised (their .partial folder), unless the same run is there finished
+    rest = [d for d in sorted(root.glob(".couette-*.partial"))
+            if d.name[1:].removesuffix(".partial") not in names and (d / "lengths.csv").exists()]
+    rows = [run_row(d) for d in done + rest]
+    df = pd.DataFrame(rows).sort_values(["seed", "dt_s"]).reset_index(drop=True)
+    print("# The implicit step on the paper's cell from a fresh packing (1000 x 2.5 mm, R_c = 200 um, A = 500 mN)\n")
+    print("Cumulative breaks at fixed times (blank: the run had stopped before; each break adds a fibre, so "
+          "Ln(t) = 2500 mm / (1000 + breaks)), Ln and Lw at the last length record (every 0.05 s), wall time "
+          "(packing and settling included) on 2 MPI ranks of this 2-core machine, runs one after the other.\n")
+    print(md_table(df[[c for c in df.columns if c != "stopped_because"]]))
+    if "stopped_because" in df:
+        print("\nStopped runs:\n")
+        for _, r in df[~df.status.isin(["complete", "incomplete"])].iterrows():
+            print(f"- dt {r.dt_s:g} s, seed {r.seed}: {r.stopped_because}")
+    # one packed start per seed (every step of a seed starts from the same packing)
+    firsts = {}
+    for d in done + rest:
+        seed = tomllib.loads((d / "config.toml").read_text())["run"]["seed"]
+        if seed not in firsts and (d / "topology.data").exists():
+            firsts[seed] = d
+    print("\n## The packed start: joint angles, and the joints already beyond l/R_c\n")
+    print(md_table(pd.DataFrame([packing_joints(firsts[k]) for k in sorted(firsts)])))
+    print(f"\nCommand: python benchmarks/paper_cell_timestep.py {root}")
+
+
+if __name__ == "__main__":
+    main()
