@@ -28,10 +28,10 @@ def run_row(d: Path) -> dict:
     cfg = tomllib.loads((d / "config.toml").read_text())
     br = pd.read_csv(d / "breaks.csv")
     ln = pd.read_csv(d / "lengths.csv")
-    if (d / "summary.json").exists():
+    if not d.name.endswith(".partial"):
         s = json.loads((d / "summary.json").read_text())
-    else:  # still running, or left unfinished: what its outputs reached
-        s = {"status": "incomplete", "simulated_time_s": float(ln.time_s.iloc[-1]), "wall_time_s": float("nan"),
+    else:  # still running, or left unfinished (a summary there is an earlier session's): what its outputs reached
+        s = {"status": "not finalised", "simulated_time_s": float(ln.time_s.iloc[-1]), "wall_time_s": float("nan"),
              "implicit_solver": {"mean_iterations": float("nan")}, "messages": []}
     t_end = float(s["simulated_time_s"])
     row = {"dt_s": float(cfg["run"]["timestep"].split()[0]), "seed": cfg["run"]["seed"], "status": s["status"],
@@ -47,7 +47,7 @@ def run_row(d: Path) -> dict:
                wall_s=round(float(s["wall_time_s"]), 1),
                wall_per_simulated_s=round(float(s["wall_time_s"]) / t_end, 1) if t_end > 0 else None,
                cg_iterations_per_step=round(s["implicit_solver"]["mean_iterations"], 1))
-    if s["status"] not in ("complete", "incomplete"):
+    if s["status"] not in ("complete", "not finalised"):
         # the run's own last word, in the sweep's log of that point
         log = d.parent / "logs" / f"{d.name.removesuffix('.unstable')}.log"
         said = [l for l in log.read_text().splitlines() if "run stopped" in l] if log.exists() else []
@@ -123,7 +123,7 @@ def main(argv=None):
     print(md_table(df[[c for c in df.columns if c != "stopped_because"]]))
     if "stopped_because" in df:
         print("\nStopped runs:\n")
-        for _, r in df[~df.status.isin(["complete", "incomplete"])].iterrows():
+        for _, r in df[~df.status.isin(["complete", "not finalised"])].iterrows():
             print(f"- dt {r.dt_s:g} s, seed {r.seed}: {r.stopped_because}")
     # one packed start per seed (every step of a seed starts from the same packing)
     firsts = {}
