@@ -186,6 +186,9 @@ inline bool is_segment(int k)
   return k == OWN_WHOLE || k == OWN_HALF_LO || k == OWN_HALF_HI;
 }
 
+// the bond length of a segment piece (its bounding sphere spans `span` bonds)
+inline double bond_length(const Piece &pc) { return 2.0 * pc.rad / pc.span; }
+
 class PairFibreContact : public Pair {
  public:
   PairFibreContact(LAMMPS *lmp) : Pair(lmp)
@@ -816,7 +819,7 @@ class PairFibreContact : public Pair {
         error->one(FLERR, "pair fibre/contact: bonded partner of atom {} not found", tag[a]);
       if (k == OWN_MISSING) missing[a] = 1;
       if (a >= nlocal && is_segment(k)) {
-        const double len = 2.0 * P[a].rad / P[a].span;
+        const double len = bond_length(P[a]);
         if (len * len > lmax_sq) missing[a] = 1;
       }
       if (!missing[a] && P[a].rad > bin_rmax) bin_rmax = P[a].rad;
@@ -943,12 +946,12 @@ class PairFibreContact : public Pair {
     const Piece &pj = pieces[j];
     // the partner is there, but the piece is longer than l_max: a stretched bond, not a
     // thin ghost shell (the remedy differs)
-    if (pj.kind != OWN_MISSING && is_segment(pj.kind))
+    if (is_segment(pj.kind))
       error->one(FLERR,
                  "pair fibre/contact: the bond of ghost atom {} is {:.6g} long, beyond l_max = {:.6g}: "
                  "a bond stretched past l_max (the step or the load is too large for the bonds: "
                  "lower the time step)",
-                 tag[j], 2.0 * pj.rad / pj.span, l_max);
+                 tag[j], bond_length(pj), l_max);
     else
       error->one(FLERR,
                  "pair fibre/contact: bonded partner of ghost atom {} not present; set "
@@ -1209,7 +1212,7 @@ class PairFibreContact : public Pair {
   {
     const Piece &pc = pieces[a];
     if (!is_segment(pc.kind)) return;
-    double len = 2.0 * pc.rad / pc.span;
+    const double len = bond_length(pc);
     if (len > l_max)
       error->one(FLERR,
                  "pair fibre/contact: bond {}-{} has length {:.6g} > l_max = {:.6g} (raise "

@@ -166,7 +166,6 @@ def test_slurm_array_on_a_stand_in_cluster(done, tmp_path, monkeypatch, capsys):
 MPIRUN = Path(sys.executable).with_name("mpirun")
 
 
-@pytest.mark.skipif(not MPIRUN.exists() and not shutil.which("mpirun"), reason="no mpirun")
 def test_a_local_dry_run_writes_the_commands_and_runs_nothing(tmp_path, capsys):
     f = tmp_path / "tiny.toml"
     f.write_text(TINY)
@@ -178,6 +177,7 @@ def test_a_local_dry_run_writes_the_commands_and_runs_nothing(tmp_path, capsys):
     assert not list(out.glob("couette-*")) and not (out / "logs").exists()
 
 
+@pytest.mark.skipif(not MPIRUN.exists() and not shutil.which("mpirun"), reason="no mpirun")
 def test_ranks_per_point_run_under_mpirun(tmp_path):
     f = tmp_path / "one.toml"
     f.write_text(TINY.replace("replicates = 2", "replicates = 1").replace('["300 um", "550 um"]', '["550 um"]')

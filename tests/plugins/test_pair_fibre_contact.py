@@ -1369,15 +1369,8 @@ def test_clear_errors(tmp_path, plugin_so, what, edit, kw, needle):
     assert msg is not None and needle in msg, msg
 
 
-def test_error_bond_longer_than_l_max(tmp_path, plugin_so):
-    sysm = _pair_system()
-    msg = _error_of(tmp_path, plugin_so, sysm, lambda ls: ls, pair=pair_args(l_max=0.09), d_cut=2 * D,
-                    comm=comm_cutoff(2 * D, 0.02, l_max=0.09) * 1.001)
-    assert msg is not None and "l_max" in msg, msg
-
-
 @pytest.mark.parametrize("where", ["ortho", "tri"])
-def test_a_bond_stretched_past_l_max_is_named_as_such(tmp_path, plugin_so, where):
+def test_error_bond_longer_than_l_max(tmp_path, plugin_so, where):
     """A bond longer than l_max stops the run with its length, also where the style meets it
     first as a ghost (the pair astride the periodic corner): not as a missing partner, whose
     remedy (a wider ghost shell) would not help."""
