@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from fibrelammps.physics.breakage import bead_angles, joint_beads
+
 TIMES_MS = [0.5, 1.0, 5.0, 14.0, 50.0, 100.0, 300.0, 490.0]
 
 
@@ -74,18 +76,18 @@ def packing_joints(d: Path, radii_um=(200.0, 250.0, 300.0)) -> dict:
         rows.append([float(v) for v in ln.split()])
     a = np.array(rows)
     a = a[np.argsort(a[:, 0])]
-    # unwrapped by the image flags (the packed box is not tilted yet); chains by molecule, in tag order
-    x = a[:, 3:6] + a[:, 6:9] * np.array([box["x"], box["y"], box["z"]])
-    angles = []
-    for m in np.unique(a[:, 1]):
-        xs = x[a[:, 1] == m]
-        b = np.diff(xs, axis=0)
-        b /= np.linalg.norm(b, axis=1)[:, None]
-        angles.append(np.arccos(np.clip(np.sum(b[1:] * b[:-1], axis=1), -1.0, 1.0)))
+    # the packed start is whole: bonds join consecutive beads of each fibre (molecule); the
+    # project's own joint angle (minimum image: the packed box is not tilted yet)
+    mol = a[:, 1]
+    k = np.nonzero(mol[:-1] == mol[1:])[0]
+    bonds = np.column_stack([k, k + 1])
+    alpha = bead_angles(a[:, 3:6], bonds, (box["x"], box["y"], box["z"], 0.0, 0.0, 0.0))
+    joints = joint_beads(len(a), bonds)
+    allang = alpha[joints]
+    angles = [alpha[joints[mol[joints] == m]] for m in np.unique(mol)]
     value, unit = cfg["fibres"]["segment_length"].split()
     l_seg = float(value) * {"um": 1.0, "mm": 1e3}[unit]  # um
-    out = {"seed": cfg["run"]["seed"], "joints": int(sum(len(g) for g in angles))}
-    allang = np.concatenate(angles)
+    out = {"seed": cfg["run"]["seed"], "joints": int(len(allang))}
     for p in (50, 90, 99):
         out[f"angle_p{p}_rad"] = round(float(np.percentile(allang, p)), 3)
     out["angle_max_rad"] = round(float(allang.max()), 4)
