@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import tomllib
 from pathlib import Path
 
@@ -36,7 +37,9 @@ def run_row(d: Path) -> dict:
         s = {"status": "not finalised", "simulated_time_s": float(ln.time_s.iloc[-1]), "wall_time_s": float("nan"),
              "implicit_solver": {"mean_iterations": float("nan")}, "messages": []}
     t_end = float(s["simulated_time_s"])
-    row = {"dt_s": float(cfg["run"]["timestep"].split()[0]), "seed": cfg["run"]["seed"], "status": s["status"],
+    row = {"dt_s": float(cfg["run"]["timestep"].split()[0]), "seed": cfg["run"]["seed"],
+           # runs made before numerics.break_substeps existed had none
+           "break_substeps": cfg["numerics"].get("break_substeps", "none"), "status": s["status"],
            "reached_s": t_end}
     for t in TIMES_MS:
         # a stopped run has no count beyond where it stopped
@@ -48,13 +51,50 @@ def run_row(d: Path) -> dict:
     row.update(Ln_mm_last=float(last.Ln_mm), Lw_mm_last=float(last.Lw_mm), last_record_s=float(last.time_s),
                wall_s=round(float(s["wall_time_s"]), 1),
                wall_per_simulated_s=round(float(s["wall_time_s"]) / t_end, 1) if t_end > 0 else None,
-               cg_iterations_per_step=round(s["implicit_solver"]["mean_iterations"], 1))
+               cg_iterations_per_step=round(s["implicit_solver"]["mean_iterations"], 1),
+               lammps_s_per_simulated_s_after_300ms=late_rate(d / "log.lammps", 0.3))
     if s["status"] not in ("complete", "not finalised"):
         # the run's own last word, in the sweep's log of that point
         log = d.parent / "logs" / f"{d.name.removesuffix('.unstable')}.log"
         said = [l for l in log.read_text().splitlines() if "run stopped" in l] if log.exists() else []
         row["stopped_because"] = said[-1].removeprefix("fibrelammps: ")[:230] if said else s["status"]
     return row
+
+
+def late_rate(log: Path, t0: float) -> float | None:
+    """LAMMPS' own loop time per simulated second over the runs that end after t0 (s): the
+    cost once the early breaking is over, without the set-up, packing and our layer."""
+    text = log.read_text() if log.exists() else ""
+    spent, t_first, t_last = 0.0, None, None
+    for block, loop in re.findall(r"\n\s*Step\s+Time\s+c_maxbond\s*\n(.*?)\nLoop time of ([0-9.eE+-]+)", text, re.S):
+        rows = [l.split() for l in block.splitlines() if len(l.split()) == 3 and l.split()[0].isdigit()]
+        if not rows:
+            continue
+        a, b = float(rows[0][1]), float(rows[-1][1])
+        if a >= t0 - 1e-12:
+            spent += float(loop)
+            t_first = a if t_first is None else t_first
+            t_last = b
+    if t_first is None or t_last <= t_first:
+        return None
+    return round(spent / (t_last - t_first), 1)
+
+
+def errors(df: pd.DataFrame) -> pd.DataFrame:
+    """Each run's break count against the 6e-5 s run of its seed, at the fixed times, %."""
+    ref = df[df.dt_s == df.dt_s.min()].set_index("seed")
+    cols = [c for c in df.columns if c.startswith("breaks_by_")]
+    rows = []
+    for _, r in df[df.dt_s > df.dt_s.min()].iterrows():
+        if r.seed not in ref.index:
+            continue
+        out = {"dt_s": r.dt_s, "seed": r.seed, "break_substeps": r.break_substeps}
+        for c in cols:
+            a, b = r[c], ref.loc[r.seed, c]
+            out[c.replace("breaks_by_", "dbreaks_%_by_")] = (round(100.0 * (a - b) / b, 1)
+                                                             if pd.notna(a) and pd.notna(b) and b > 0 else None)
+        rows.append(out)
+    return pd.DataFrame(rows)
 
 
 def packing_joints(d: Path, radii_um=(200.0, 250.0, 300.0)) -> dict:
@@ -109,15 +149,19 @@ def md_table(df: pd.DataFrame) -> str:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description="table of the implicit_timestep sweep's runs")
-    ap.add_argument("sweep_dir", type=Path, help="the sweep's --out directory")
-    root = ap.parse_args(argv).sweep_dir
-    done = [d for d in sorted(root.glob("couette-*")) if (d / "summary.json").exists()]
-    names = {d.name.removesuffix(".unstable") for d in done}
-    # runs not finalised (their .partial folder), unless the same run is there finished
-    rest = [d for d in sorted(root.glob(".couette-*.partial"))
-            if d.name[1:].removesuffix(".partial") not in names and (d / "lengths.csv").exists()]
+    ap.add_argument("sweep_dir", type=Path, nargs="+", help="the sweeps' --out directories (the reference's first)")
+    roots = ap.parse_args(argv).sweep_dir
+    done, rest = [], []
+    for root in roots:
+        here = [d for d in sorted(root.glob("couette-*")) if (d / "summary.json").exists()]
+        names = {d.name.removesuffix(".unstable") for d in here}
+        # runs not finalised (their .partial folder), unless the same run is there finished
+        rest += [d for d in sorted(root.glob(".couette-*.partial"))
+                 if d.name[1:].removesuffix(".partial") not in names and (d / "lengths.csv").exists()]
+        done += here
     rows = [run_row(d) for d in done + rest]
-    df = pd.DataFrame(rows).sort_values(["seed", "dt_s"]).reset_index(drop=True)
+    df = pd.DataFrame(rows).sort_values(["seed", "dt_s", "break_substeps"], key=lambda c: c.astype(str)
+                                        ).reset_index(drop=True)
     print("# The implicit step on the paper's cell from a fresh packing (1000 x 2.5 mm, R_c = 200 um, A = 500 mN)\n")
     print("Cumulative breaks at fixed times (blank: the run had stopped before; each break adds a fibre, so "
           "Ln(t) = 2500 mm / (1000 + breaks)), Ln and Lw at the last length record (every 0.05 s), wall time "
@@ -127,6 +171,10 @@ def main(argv=None):
         print("\nStopped runs:\n")
         for _, r in df[~df.status.isin(["complete", "not finalised"])].iterrows():
             print(f"- dt {r.dt_s:g} s, seed {r.seed}: {r.stopped_because}")
+    err = errors(df)
+    if len(err):
+        print("\n## Break counts against the smallest step's run of the same seed (%)\n")
+        print(md_table(err))
     # one packed start per seed (every step of a seed starts from the same packing)
     firsts = {}
     for d in done + rest:
@@ -135,7 +183,7 @@ def main(argv=None):
             firsts[seed] = d
     print("\n## The packed start: joint angles, and the joints already beyond l/R_c\n")
     print(md_table(pd.DataFrame([packing_joints(firsts[k]) for k in sorted(firsts)])))
-    print(f"\nCommand: python benchmarks/paper_cell_timestep.py {root}")
+    print(f"\nCommand: python benchmarks/paper_cell_timestep.py {' '.join(str(r) for r in roots)}")
 
 
 if __name__ == "__main__":

@@ -40,6 +40,27 @@ def preload_mpi() -> None:
     _PRELOADED.append(ctypes.CDLL(str(path), mode=ctypes.RTLD_GLOBAL))
 
 
+def mpi_finalize() -> None:
+    """End MPI in this process, if LAMMPS started it (collective: each rank waits here for all).
+
+    Under mpich's launcher a rank that exits without MPI_Finalize ends the whole job at once,
+    silently and with exit status 0: a rank that finishes first killed rank 0 while it was still
+    writing the run's summary. Call it on every rank once the work is done, and not after an
+    error that only some ranks met (they would wait for ranks that wait elsewhere).
+    """
+    preload_mpi()
+    if not _PRELOADED:
+        return
+    lib = _PRELOADED[0]
+    flag = ctypes.c_int(0)
+    lib.MPI_Initialized(ctypes.byref(flag))
+    if not flag.value:
+        return
+    lib.MPI_Finalized(ctypes.byref(flag))
+    if not flag.value:
+        lib.MPI_Finalize()
+
+
 def lammps_module():
     """Return the imported :mod:`lammps` module, with MPI preloaded."""
     preload_mpi()

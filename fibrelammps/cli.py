@@ -287,7 +287,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a config key at every point (repeatable; not a swept key)")
     sw.add_argument("--executor", default="local", help="'local' (default: points side by side here) or 'slurm' (a job array)")
-    sw.add_argument("--jobs", type=int, default=2, help="points running at once (local), array parallelism (slurm)")
+    sw.add_argument("--jobs", type=int, default=None,
+                    help="points running at once (local; default: the cores over --ranks), array parallelism (slurm; "
+                         "default 2)")
     sw.add_argument("--ranks", type=int, default=1, help="MPI ranks per point (runs mpirun -n RANKS fibrelammps run ...)")
     sw.add_argument("--mpi-launcher", help="MPI launcher for --ranks > 1 (default: the mpirun beside this Python)")
     sw.add_argument("--time", default="24 h", help="wall-time limit per point (slurm --time; local timeout)")
@@ -326,6 +328,16 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _end_mpi() -> None:
+    """Under mpirun, every rank waits for the others before it exits (see _lammps.mpi_finalize)."""
+    from .rundir import mpi_rank_size
+
+    if mpi_rank_size()[1] > 1:
+        from ._lammps import mpi_finalize
+
+        mpi_finalize()
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     # what follows "--" goes to a benchmark script untouched (argparse's subcommands mishandle it)
@@ -338,7 +350,9 @@ def main(argv=None) -> int:
         build_parser().error("arguments after -- are for 'fibrelammps bench' only")
     args.passthrough = passthrough
     try:
-        return args.func(args)
+        status = args.func(args)
+        _end_mpi()
+        return status
     except ConfigError as exc:
         print(f"fibrelammps: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -350,8 +364,9 @@ def main(argv=None) -> int:
         if isinstance(exc, SimulationUnstable):
             print(f"fibrelammps: run stopped: {exc}", file=sys.stderr)
             return EXIT_UNSTABLE
-        if isinstance(exc, RunInterrupted):
+        if isinstance(exc, RunInterrupted):  # the ranks stopped together (their checkpoint is collective)
             print(f"fibrelammps: {exc}", file=sys.stderr)
+            _end_mpi()
             return EXIT_SIGNAL_BASE + exc.signum
         if isinstance(exc, RunLocked):
             print(f"fibrelammps: error: {exc}", file=sys.stderr)

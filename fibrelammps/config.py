@@ -119,6 +119,7 @@ SCHEMA: dict[str, Field] = {
     "numerics.contact_newton_tolerance": Field("float", 0.2, "implicit: the Newton iterations stop when every contact's force at the end of the step is within this fraction of max(F, A) of its linearisation (0.2: in the paper cell at 2.4e-4 s 18 % more CG iterations and 14 % more time per step than none, benchmarks/results/engine_levers.md; contacts weaker than A keep errors up to 0.2 A)", lo=1e-6, hi=1.0),
     "numerics.settle_time": Field("quantity", "auto", "couette: the packed cell relaxes at rest this long before the clock starts (its joints are bent up to fibres.max_joint_angle), at numerics.settle_timestep; 'auto': 15 single-joint relaxation times with the implicit integrator when its step is larger than the settle step, else 0", dim="s", nonnegative=True, auto=True),
     "numerics.settle_timestep": Field("quantity", "auto", "step of the settling at rest, or 'auto': a joint let go from fibres.max_joint_angle moves its bead by at most D/4 per step", dim="s", positive=True, auto=True),
+    "numerics.break_substeps": Field("int", "auto", "implicit: a check that cuts joints is followed by one check interval run in this many sub-steps (a cut joint's arms spring back at 2 K alpha/(l zeta), ~250 mm/s at R_c = 200 um, within a few joint relaxation times: a large step linearises the contacts they run into where they stood); 'auto': enough that the fastest arm moves at most D per sub-step (1 at small steps); 1: never", positive=True, auto=True),
     "numerics.contact_prune": Field("quantity", "auto", "margin of the contact style's inner pair list, or 'auto' (D/2); 0 visits every listed pair. Speed only: pairs left out are provably beyond the cutoff", dim="mm", nonnegative=True, auto=True, physics=False),
     "numerics.neighbor_skin": Field("quantity", "auto", "neighbour-list skin, or 'auto' (one segment length; half of one in the couette scene). Speed only: lists are rebuilt whenever an atom moves half the skin", dim="mm", positive=True, auto=True, physics=False),
 }
@@ -186,11 +187,14 @@ def _parse_number(key: str, f: Field, value: Any):
             raise ConfigError(f"{key}: expected true or false, got {value!r}")
         return value
     if f.kind == "int":
+        if f.auto and value == "auto":
+            return value
         if isinstance(value, bool) or not isinstance(value, int):
             if isinstance(value, str) and value.strip().lstrip("+-").isdigit():
                 value = int(value)
             else:
-                raise ConfigError(f"{key}: expected an integer, got {value!r}")
+                also = " or 'auto'" if f.auto else ""
+                raise ConfigError(f"{key}: expected an integer{also}, got {value!r}")
         if f.positive and value <= 0:
             raise ConfigError(f"{key}: must be a positive integer, got {value!r}")
         if f.nonnegative and value < 0:

@@ -104,6 +104,7 @@ class Simulation:
         self.resumed_at: list[int] = []
         self._wall_before = 0.0  # wall time of earlier sessions of this run, s
         self._setup = True
+        self._substeps = 1  # sub-steps of the next chunk (after a check that cut joints)
         self._rate_now = m.phases()[0]["rate"]
         self.started = None
         self.operations = self._scene_operations(rng, strengths, progress) + list(operations)
@@ -160,7 +161,7 @@ class Simulation:
             "config_hash": self.cfg.physics_hash(),
             "plugin_loads": load_commands(self.plugin_names()),
             "data_file": "topology.data",
-            "dump_file": "traj.lammpsdump",
+            "dump_commands": self.operation("dump").define_commands(m.output_every),
             "bond_coeff": m.bonds.lammps_coeff(),
             "angle_style": angle_style,
             "angle_coeff": angle_coeff,
@@ -296,15 +297,23 @@ class Simulation:
             for op in self.operations:
                 op.close(status)
             self._finish(folder, status, self._wall_before + time.perf_counter() - t0)
-            if self.lmp is not None:
-                self.lmp.close()
-                self.lmp = None
+            if status != "complete":
+                self._close_lammps()
             if status not in ("complete", "interrupted"):
                 self.final_path = self.rundir.fail(status)
         if self.rundir.rank == 0:
             ckpt.discard(folder)  # a complete run has nothing to continue
         self.final_path = self.rundir.commit()
+        # no rank leaves before rank 0 has written and committed: under mpich's launcher a rank
+        # that exits ends the others (see _lammps.mpi_finalize)
+        self.agree(0)
+        self._close_lammps()
         return self.final_path
+
+    def _close_lammps(self) -> None:
+        if self.lmp is not None:
+            self.lmp.close()
+            self.lmp = None
 
     def _start_lammps(self, folder: Path, found: Path | None) -> None:
         args = ["-var", "driver", "1"] + self.lammps_args
@@ -339,10 +348,13 @@ class Simulation:
             ph = phases[k]
             stops = [ph["stop"]] + [op.next_stop(self.step) for op in self.operations]
             stop = min(s for s in stops if s is not None)
-            pre = "yes" if self._setup else "no"
-            self._setup = False
             try:
-                self.lmp.command(f"run {stop - self.step} start {ph['start']} stop {ph['stop']} pre {pre} post no")
+                if self._substeps > 1:
+                    self._run_substeps(stop, self._substeps)
+                else:
+                    pre = "yes" if self._setup else "no"
+                    self._setup = False
+                    self.lmp.command(f"run {stop - self.step} start {ph['start']} stop {ph['stop']} pre {pre} post no")
             except Exception as exc:  # LAMMPS' own error: lost or stretched-apart atoms, a style's guard
                 raise self._lammps_error(exc, stop) from None
             self.step = stop
@@ -350,6 +362,28 @@ class Simulation:
             for op in self.operations:
                 if op.due(stop):
                     op(ctx)
+            # cut joints spring back within a few of their relaxation times: the next check
+            # interval is sub-stepped (numerics.break_substeps)
+            self._substeps = self.model.break_substeps if ctx.events.get("breaks") else 1
+
+    def _run_substeps(self, stop: int, m: int) -> None:
+        """Run the steps up to ``stop`` as m sub-steps each; LAMMPS' step counter and clock are
+        then put back on the run's own steps, so that schedules, the flow's tilt (fix deform
+        measures it from its phase's start step) and the outputs stay as they are.
+
+        LAMMPS resets its step counter only without a dump, so the dump is defined anew
+        (appending); a chunk that ends on an output step writes that frame at once (run 0), before
+        the operations act on the step, as an unbroken run does.
+        """
+        dt = self.model.dt
+        dump = self.operation("dump")
+        cmds = [f"undump {dump.dump_id}", f"timestep {dt / m:.12g}", f"run {(stop - self.step) * m} pre yes post no",
+                f"timestep {dt:.12g}", f"reset_timestep {stop} time {stop * dt:.12g}",
+                *dump.define_commands(self.model.output_every, append=True)]
+        if stop % self.model.output_every == 0:
+            cmds.append("run 0 post no")
+        self.lmp.commands_list(cmds)
+        self._setup = True
 
     def _switch_phase(self, k: int, ph: dict) -> None:
         """Switch the shear rate (a new fix deform measures tilt from the phase start)."""
@@ -375,6 +409,7 @@ class Simulation:
             "time_s": self.step * self.model.dt,
             "written": now_iso(),
             "phase": self.phase,
+            "substeps": self._substeps,
             "wall_s": self._wall_before + time.perf_counter() - self._t_session,
             "started": self.started,
             "messages": list(self.messages),
@@ -407,6 +442,7 @@ class Simulation:
         self.started = state["started"]
         self.step = int(state["step"])
         self.phase = int(state["phase"])
+        self._substeps = int(state.get("substeps", 1))
         self._rate_now = self.model.phases()[self.phase]["rate"]
         self._wall_before = float(state["wall_s"])
         self.messages = list(state["messages"])

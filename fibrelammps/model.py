@@ -64,9 +64,15 @@ class Model:
 
     @property
     def n_steps(self) -> int:
-        """Steps of the run: the duration rounded up to whole output intervals."""
-        every = self.output_every
-        return every * int(math.ceil(self.duration / (every * self.dt) - 1e-9))
+        """Steps of the run: the duration rounded up to whole output intervals (counted from the
+        requested interval: a step that does not divide it rounds each interval to whole steps,
+        and must not add an interval)."""
+        return self.output_every * max(1, int(math.ceil(self.duration / self.output_interval - 1e-9)))
+
+    @property
+    def break_substeps(self) -> int:
+        """Sub-steps of the check interval after a check that cut joints (1: none)."""
+        return int(self.extras.get("break_substeps", 1))
 
     @property
     def segment_mass(self) -> float:
@@ -123,6 +129,7 @@ class Model:
             "shear_rate_phases": self.phases(),
             "breakage_model": self.breakage.model,
             "breakage_check_every_steps": self.breakage_every if self.breakage.active else None,
+            "break_substeps": self.break_substeps,
         }
 
 
@@ -176,6 +183,9 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
         else:
             k = max(k_strain, zeta / (4.0 * plan.dt))
     bonds = BondSprings(k=k, rest_length=l)
+    breakage = _breakage(v, l)
+    substeps = _break_substeps(v["numerics.break_substeps"], v["numerics.integrator"], plan.dt, bending, zeta, D,
+                               breakage)
     return Model(
         viscosity=mu,
         shear_rate=G,
@@ -190,7 +200,7 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
         rotational=rot,
         bonds=bonds,
         timestep=plan,
-        breakage=_breakage(v, l),
+        breakage=breakage,
         duration=to_model(v["run.duration"]),
         output_interval=to_model(v["run.output_interval"]),
         seed=int(v["run.seed"]),
@@ -200,7 +210,7 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
                 "contact_newton": int(v["numerics.contact_newton"]),
                 "contact_newton_tolerance": v["numerics.contact_newton_tolerance"],
                 "contact_prune": None if v["numerics.contact_prune"] == "auto" else to_model(v["numerics.contact_prune"]),
-                "breakage_start": to_model(v["breakage.start_time"]),
+                "breakage_start": to_model(v["breakage.start_time"]), "break_substeps": substeps,
                 "neighbor_skin": None if v["numerics.neighbor_skin"] == "auto" else to_model(v["numerics.neighbor_skin"])},
     )
 
@@ -210,6 +220,19 @@ def _whole_steps(plan: TimestepPlan, interval: float, user_dt: float | None) -> 
     if user_dt is None and interval > plan.dt:
         plan.dt = interval / math.ceil(interval / plan.dt - 1e-9)
     return plan
+
+
+def _break_substeps(value, integrator: str, dt: float, bending: Bending, zeta: float, D: float,
+                    breakage: Breakage) -> int:
+    """Sub-steps after a check that cut joints: 'auto' bounds the spring-back of a joint cut at
+    the smallest breaking radius to one fibre diameter per sub-step (the implicit step; the
+    explicit one is already far below it)."""
+    if value != "auto":
+        return int(value)
+    if integrator != "implicit" or not breakage.active:
+        return 1
+    alpha = breakage.segment_length / breakage.smallest_radius
+    return max(1, int(math.ceil(dt / bending.settle_timestep(zeta, alpha, D) - 1e-9)))
 
 
 def _breakage(v: dict, l: float) -> Breakage:

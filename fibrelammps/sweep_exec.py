@@ -128,7 +128,15 @@ def submit_slurm(jobs: list[PointJob], folder: Path, params: dict):
 
 
 
-def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str = "local", jobs: int = 2,
+def default_jobs(executor: str, ranks: int) -> int:
+    """Points side by side by default: here, as many as the cores hold at one rank per core
+    (more only share the cores and slow each other down); on Slurm, 2 array tasks at a time."""
+    if executor != "local":
+        return 2
+    return max(1, (os.cpu_count() or 1) // max(1, ranks))
+
+
+def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str = "local", jobs: int | None = None,
             ranks: int = 1, time_limit: str = "24 h", partition: str | None = None, account: str | None = None,
             mem_gb: float | None = None, launcher: str | None = None, collect_only: bool = False,
             dry_run: bool = False, sets: dict | None = None, say=print) -> int:
@@ -140,6 +148,8 @@ def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str
     from . import sweep as sw
     from .config import Field, _parse_quantity
 
+    if jobs is None:
+        jobs = default_jobs(executor, ranks)
     if jobs < 1:
         raise ConfigError(f"--jobs: expected a positive number of points side by side, got {jobs}")
     if ranks < 1:

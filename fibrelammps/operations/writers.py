@@ -170,6 +170,11 @@ class DumpFile(Operation):
         self.filename = filename
         self.size = 0
 
+    def define_commands(self, every: int, append: bool = False) -> list[str]:
+        """The LAMMPS commands that define the dump (the input's, and a re-definition)."""
+        return [f"dump            {self.dump_id} all custom {every} {self.filename} id mol type xu yu zu i_frag",
+                f"dump_modify     {self.dump_id} sort id format float %.10g" + (" append yes" if append else "")]
+
     def prepare(self, sim, resumed: bool) -> None:
         self.path = sim.rundir.path / self.filename
         self.root = sim.rundir.rank == 0

@@ -123,6 +123,11 @@ class Breakage:
         """The largest strength any joint can have, mm."""
         return self.critical_radius if self.model == "critical" else self.max_radius
 
+    @property
+    def smallest_radius(self) -> float:
+        """The smallest radius a joint can have when it breaks (R_c, or r_min), mm."""
+        return self.critical_radius if self.model == "critical" else self.min_radius
+
     def strengths(self, n_beads: int, rng: np.random.Generator) -> np.ndarray:
         """Per-bead strength R_c (mm); ``per_check`` draws at every check instead (zeros)."""
         if self.model == "critical":

@@ -93,6 +93,9 @@ class LoopTest(Scene):
                               "strengths; use 'per_joint'")
         if to_model(v["flow.shear_rate"]) != 0.0:
             raise ConfigError("flow.shear_rate: the loop test is in a matrix at rest; use '0 1/s'")
+        if v["numerics.break_substeps"] not in ("auto", 1):
+            # a broken loop stops (its test is over); its actuator (fix move) keeps LAMMPS' clock
+            raise ConfigError("numerics.break_substeps: the loop test stops a loop at its first break; use 'auto' or 1")
 
     def geometry(self, cfg, model) -> dict:
         """Beads per fibre, the initial chain, its end separation and the pull (mm, mm/s)."""
@@ -105,7 +108,7 @@ class LoopTest(Scene):
         chain = loop_chain(n, r0, l)
         speed = to_model(cfg.values["loop.pull_speed"])
         b = model.breakage
-        weakest = b.critical_radius if b.model == "critical" else b.min_radius
+        weakest = b.smallest_radius
         # the loop takes up ~8 R of length: stop the ends before an intact loop would be pulled
         # tighter than a quarter of the smallest strength (the ends' tethers lag a little, and
         # every loop breaks at that strength; beyond, the fibre would be pulled straight)
@@ -135,15 +138,15 @@ class LoopTest(Scene):
         # radius R = l/alpha then turns at l |dR/dt| / R^2, fastest at the smallest strength:
         # the breakage check interval takes half of that as its rate (it bounds 2G in shear)
         b = model.breakage
-        weakest = b.critical_radius if b.model == "critical" else b.min_radius
+        weakest = b.smallest_radius
         rate = to_model(cfg.values["loop.pull_speed"]) / 4.0
-        return {"load_rate": model.segment_length * rate / (2.0 * weakest**2)}
+        return {"load_rate": model.segment_length * rate / (2.0 * weakest**2), "break_substeps": 1}
 
     def timestep_limits(self, cfg, model) -> dict:
         # accuracy: the apex radius changes by at most max_strain_per_step of the smallest
         # strength per step (the loop test's G*dt)
         b = model.breakage
-        weakest = b.critical_radius if b.model == "critical" else b.min_radius
+        weakest = b.smallest_radius
         rate = to_model(cfg.values["loop.pull_speed"]) / 4.0
         return {"accuracy: loop radius per step": cfg.values["numerics.max_strain_per_step"] * weakest / rate}
 

@@ -96,3 +96,58 @@ def test_implicit_step_on_two_ranks_follows_the_serial_run(tmp_path, newton, bou
     ba, bb = (pd.read_csv(d / "breaks.csv") for d in (a, b))
     assert len(ba) > 5 and ba.iloc[:, :5].equals(bb.iloc[:, :5])  # the same joints, at the same checks
     assert np.allclose(ba.iloc[:, 5], bb.iloc[:, 5], rtol=1e-9 if newton == 0 else 1e-3)
+
+
+SLOW_RANK0 = """
+import sys, time
+from fibrelammps.config import resolve
+from fibrelammps.engine import Simulation
+from fibrelammps.operations import Operation
+
+class SlowClose(Operation):  # rank 0 still writing when rank 1 is done
+    name = "slow_close"
+    def close(self, status):
+        if self.sim.rundir.rank == 0:
+            time.sleep(2.0)
+    def start(self, sim, resumed):
+        self.sim = sim
+
+cfg = resolve("shear-cell", overrides={"run.duration": "0.01 s", "hydro.rotational_friction_fix": "plugin"})
+Simulation(cfg, run_dir=sys.argv[1], progress=False, operations=[SlowClose()]).run()
+"""
+
+
+def test_a_rank_that_finishes_first_waits_for_rank_0_to_commit(tmp_path):
+    """Under mpich's launcher a rank that exits ends the others, silently and with status 0: rank
+    0 was killed while it wrote the summary (long 2-rank runs left unfinalised, exit 0)."""
+    script = tmp_path / "slow.py"
+    script.write_text(SLOW_RANK0)
+    cmd = [str(MPIRUN if MPIRUN.exists() else shutil.which("mpirun")), "-np", "2", sys.executable, str(script),
+           str(tmp_path / "run")]
+    r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["status"] == "complete"
+    assert not (tmp_path / ".run.partial").exists()
+
+
+def test_the_cli_prints_its_result_line_on_two_ranks(tmp_path):
+    cmd = [str(MPIRUN if MPIRUN.exists() else shutil.which("mpirun")), "-np", "2", sys.executable, "-c",
+           "import sys, time\n"
+           "from fibrelammps import cli\n"
+           "from fibrelammps.rundir import mpi_rank_size\n"
+           "real = cli._run\n"
+           "def slow(*a):\n"
+           "    out = real(*a)\n"
+           "    if mpi_rank_size()[0] == 0:\n"
+           "        time.sleep(2.0)\n"
+           "        print('rank 0 still here')\n"
+           "    return out\n"
+           "cli._run = slow\n"
+           "sys.exit(cli.main(sys.argv[1:]))\n",
+           "run", "shear-cell", "--quiet", "--out", str(tmp_path / "run"), "--set", "run.duration=0.01 s",
+           "--set", "hydro.rotational_friction_fix=plugin"]
+    r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "done:" in r.stdout and "rank 0 still here" in r.stdout

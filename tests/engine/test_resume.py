@@ -302,7 +302,7 @@ def test_a_run_with_other_settings_is_not_continued(tmp_path):
 
 
 def test_killed_implicit_runs_resume_to_the_uninterrupted_result(tmp_path):
-    """The implicit step resumes bit for bit too: its solve's warm start restarts at every run
+    """The implicit step resumes bit for bit too (with sub-stepped intervals after breaks): its solve's warm start restarts at every run
     start, and its re-neighbouring reference and reach are set at every set-up, where a
     continued run and the uninterrupted one both have one."""
     cell = [*CELL, "--set", "numerics.integrator=implicit", "--set", "run.timestep=1e-4 s",
@@ -310,5 +310,6 @@ def test_killed_implicit_runs_resume_to_the_uninterrupted_result(tmp_path):
     ref, out, said = _kill_and_resume(tmp_path, "killed", seed=3, kills=3, cell=cell)
     assert any("continuing the interrupted run from its checkpoint" in s for s in said)
     assert len((ref / "breaks.csv").read_text().splitlines()) > 5  # joints did break
+    assert "undump traj" in (ref / "log.lammps").read_text()  # and sub-stepped the intervals after
     _same_outputs(ref, out)
     assert json.loads((out / "summary.json").read_text())["status"] == "complete"

@@ -241,3 +241,13 @@ def test_a_point_stopped_by_a_signal_continues_from_its_checkpoint(tmp_path, cap
     summary = json.loads((p.run_dir / "summary.json").read_text())
     assert summary["status"] == "complete" and len(summary["resumed_at_steps"]) == 1
     assert summary["resumed_at_steps"][0] > 0
+
+
+def test_local_points_side_by_side_default_to_one_rank_per_core(monkeypatch):
+    from fibrelammps import sweep_exec
+
+    monkeypatch.setattr(sweep_exec.os, "cpu_count", lambda: 2)
+    assert sweep_exec.default_jobs("local", 1) == 2
+    assert sweep_exec.default_jobs("local", 2) == 1  # two 2-rank points at once shared 2 cores
+    assert sweep_exec.default_jobs("local", 4) == 1
+    assert sweep_exec.default_jobs("slurm", 2) == 2
