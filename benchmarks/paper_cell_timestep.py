@@ -39,7 +39,8 @@ def run_row(d: Path) -> dict:
     t_end = float(s["simulated_time_s"])
     row = {"dt_s": float(cfg["run"]["timestep"].split()[0]), "seed": cfg["run"]["seed"],
            # runs made before numerics.break_substeps existed had none
-           "break_substeps": cfg["numerics"].get("break_substeps", "none"), "status": s["status"],
+           "break_substeps": cfg["numerics"].get("break_substeps", "none"),
+           "step_displacement": cfg["numerics"].get("step_displacement", "none"), "status": s["status"],
            "reached_s": t_end}
     for t in TIMES_MS:
         # a stopped run has no count beyond where it stopped
@@ -52,7 +53,11 @@ def run_row(d: Path) -> dict:
                wall_s=round(float(s["wall_time_s"]), 1),
                wall_per_simulated_s=round(float(s["wall_time_s"]) / t_end, 1) if t_end > 0 else None,
                cg_iterations_per_step=round(s["implicit_solver"]["mean_iterations"], 1),
-               lammps_s_per_simulated_s_after_300ms=late_rate(d / "log.lammps", 0.3))
+               lammps_s_per_simulated_s_after_300ms=late_rate(d / "log.lammps", 0.3),
+               substeps_per_step=(round(s["substeps_run"] / s["substepped_steps"], 2)
+                                  if s.get("substepped_steps") else None),
+               substepped_fraction=(round(s["substepped_steps"] / s["steps"], 3) if "substepped_steps" in s else None),
+               largest_step_um=round(s["implicit_solver"].get("largest_step_displacement_um", float("nan")), 1))
     if s["status"] not in ("complete", "not finalised"):
         # the run's own last word, in the sweep's log of that point
         log = d.parent / "logs" / f"{d.name.removesuffix('.unstable')}.log"
@@ -88,7 +93,8 @@ def errors(df: pd.DataFrame) -> pd.DataFrame:
     for _, r in df[df.dt_s > df.dt_s.min()].iterrows():
         if r.seed not in ref.index:
             continue
-        out = {"dt_s": r.dt_s, "seed": r.seed, "break_substeps": r.break_substeps}
+        out = {"dt_s": r.dt_s, "seed": r.seed, "break_substeps": r.break_substeps,
+               "step_displacement": r.step_displacement}
         for c in cols:
             a, b = r[c], ref.loc[r.seed, c]
             out[c.replace("breaks_by_", "dbreaks_%_by_")] = (round(100.0 * (a - b) / b, 1)
@@ -160,8 +166,8 @@ def main(argv=None):
                  if d.name[1:].removesuffix(".partial") not in names and (d / "lengths.csv").exists()]
         done += here
     rows = [run_row(d) for d in done + rest]
-    df = pd.DataFrame(rows).sort_values(["seed", "dt_s", "break_substeps"], key=lambda c: c.astype(str)
-                                        ).reset_index(drop=True)
+    df = pd.DataFrame(rows).sort_values(["seed", "dt_s", "break_substeps", "step_displacement"],
+                                        key=lambda c: c.astype(str)).reset_index(drop=True)
     print("# The implicit step on the paper's cell from a fresh packing (1000 x 2.5 mm, R_c = 200 um, A = 500 mN)\n")
     print("Cumulative breaks at fixed times (blank: the run had stopped before; each break adds a fibre, so "
           "Ln(t) = 2500 mm / (1000 + breaks)), Ln and Lw at the last length record (every 0.05 s), wall time "

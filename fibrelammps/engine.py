@@ -24,7 +24,7 @@ from .config import Config, ConfigError
 from .diagnosis import SimulationUnstable, diagnose
 from .lock import RunLock
 from .model import Model, build_model
-from .operations import (BREAK_COLUMNS, CONTACT_COLUMNS, LENGTH_COLUMNS, BreakageCheck, BreaksWriter,
+from .operations import (BREAK_COLUMNS, CONTACT_COLUMNS, LENGTH_COLUMNS, AdaptiveStep, BreakageCheck, BreaksWriter,
                          CheckpointWriter, ContactCensus, Context, DumpFile, LengthsWriter, Operation, ProgressBar,
                          ImplicitSolverStats, PythonRotationalFriction, RunInterrupted, StabilityCheck,
                          length_averages)
@@ -104,7 +104,7 @@ class Simulation:
         self.resumed_at: list[int] = []
         self._wall_before = 0.0  # wall time of earlier sessions of this run, s
         self._setup = True
-        self._substeps = 1  # sub-steps of the next chunk (after a check that cut joints)
+        self._deform_start = 0  # the step at which the flow's fix deform was issued (its tilt's origin)
         self._rate_now = m.phases()[0]["rate"]
         self.started = None
         self.operations = self._scene_operations(rng, strengths, progress) + list(operations)
@@ -127,7 +127,8 @@ class Simulation:
         if contact is not None:
             ops.append(ContactCensus(m.output_every, contact, m.dt))
         ops += self.scene.operations(self.cfg, m)
-        ops += [ProgressBar(progress), CheckpointWriter(self.cfg.values["run.checkpoint_interval"], m.output_every,
+        ops += [AdaptiveStep(m.break_substeps, m.step_displacement),
+                ProgressBar(progress), CheckpointWriter(self.cfg.values["run.checkpoint_interval"], m.output_every,
                                                         self.signals)]
         return ops
 
@@ -348,23 +349,60 @@ class Simulation:
             ph = phases[k]
             stops = [ph["stop"]] + [op.next_stop(self.step) for op in self.operations]
             stop = min(s for s in stops if s is not None)
+            self.step_before = self.step
             try:
-                if self._substeps > 1:
-                    self._run_substeps(stop, self._substeps)
-                else:
-                    pre = "yes" if self._setup else "no"
-                    self._setup = False
-                    self.lmp.command(f"run {stop - self.step} start {ph['start']} stop {ph['stop']} pre {pre} post no")
+                d = self._run_chunk(ph, stop)
             except Exception as exc:  # LAMMPS' own error: lost or stretched-apart atoms, a style's guard
                 raise self._lammps_error(exc, stop) from None
             self.step = stop
             ctx = Context(self, stop)
+            if d is not None:
+                ctx.events["step_displacement_mm"] = d
             for op in self.operations:
                 if op.due(stop):
                     op(ctx)
-            # cut joints spring back within a few of their relaxation times: the next check
-            # interval is sub-stepped (numerics.break_substeps)
-            self._substeps = self.model.break_substeps if ctx.events.get("breaks") else 1
+
+    def _run_chunk(self, ph: dict, stop: int) -> float | None:
+        """Run the steps up to ``stop``; return the largest displacement of a bead relative to the
+        flow in one (sub-)step of it (mm; None without the implicit step).
+
+        With the adaptive step, a chunk in which a bead moved farther than REJECT times
+        numerics.step_displacement (:mod:`~fibrelammps.operations.adaptive`) is run again from its start in more sub-steps: the step
+        linearised its contacts where they stood, and one that goes that far can carry a pair
+        through (measured in the paper cell: a 2.4e-4 s step that moved a bead 3.2 D stretched a
+        bond past l_max in the next). The break rule and the controller of the next chunk keep
+        such repeats rare.
+        """
+        solver = self.operation("implicit_solver")
+        step = self.operation("adaptive_step")
+        snap = self.system.snapshot() if solver is not None and step.bound is not None else None
+        while True:
+            if step.substeps > 1:
+                self._run_substeps(stop, step.substeps)
+            else:
+                pre = "yes" if self._setup else "no"
+                self._setup = False
+                self.lmp.command(f"run {stop - self.step} start {self._deform_start} stop {ph['stop']} pre {pre} post no")
+            if solver is None:
+                return None
+            d = solver.displacement(self)
+            if snap is None or not step.retry(d):
+                return d
+            self._restore_chunk_start(snap, ph)
+
+    def _restore_chunk_start(self, snap: dict, ph: dict) -> None:
+        """Back to the start of the chunk: positions, images and tilt, LAMMPS' step and clock, the
+        dump file (a frame the chunk wrote goes), and the flow (fix deform issued anew: a flip it
+        has pending belongs to the chunk undone)."""
+        dump = self.operation("dump")
+        self.lmp.command(f"undump {dump.dump_id}")
+        dump.cut_back()
+        self.system.restore_snapshot(snap)
+        self.lmp.commands_list([f"reset_timestep {self.step} time {self.step * self.model.dt:.12g}",
+                                self._flow_command(ph["rate"]),
+                                *dump.define_commands(self.model.output_every, append=True)])
+        self._deform_start = self.step
+        self._setup = True
 
     def _run_substeps(self, stop: int, m: int) -> None:
         """Run the steps up to ``stop`` as m sub-steps each; LAMMPS' step counter and clock are
@@ -389,9 +427,17 @@ class Simulation:
         """Switch the shear rate (a new fix deform measures tilt from the phase start)."""
         self.phase = k
         self._rate_now = ph["rate"]
-        self.lmp.command("unfix flow")
-        self.lmp.command(f"fix flow all deform 1 xy erate {ph['rate']:.12g} remap x flip yes")
+        self.lmp.command(self._flow_command(ph["rate"]))
+        self._deform_start = ph["start"]
         self._setup = True
+
+    @staticmethod
+    def _flow_command(rate: float) -> str:
+        """fix deform issued anew (its tilt's origin is now). The same ID replaces it in its place
+        in the fix list: before the overdamped update's fix, whose end of step brings the ghosts
+        to the remapped positions (unfix and fix would move it behind, and a continued run, whose
+        input defines it first, would then differ)."""
+        return f"fix flow all deform 1 xy erate {rate:.12g} remap x flip yes"
 
     def _lammps_error(self, exc: Exception, step: int) -> SimulationUnstable:
         import re
@@ -409,7 +455,7 @@ class Simulation:
             "time_s": self.step * self.model.dt,
             "written": now_iso(),
             "phase": self.phase,
-            "substeps": self._substeps,
+            "deform_start": self._deform_start,
             "wall_s": self._wall_before + time.perf_counter() - self._t_session,
             "started": self.started,
             "messages": list(self.messages),
@@ -442,7 +488,7 @@ class Simulation:
         self.started = state["started"]
         self.step = int(state["step"])
         self.phase = int(state["phase"])
-        self._substeps = int(state.get("substeps", 1))
+        self._deform_start = int(state.get("deform_start", self.model.phases()[self.phase]["start"]))
         self._rate_now = self.model.phases()[self.phase]["rate"]
         self._wall_before = float(state["wall_s"])
         self.messages = list(state["messages"])

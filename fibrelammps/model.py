@@ -75,6 +75,11 @@ class Model:
         return int(self.extras.get("break_substeps", 1))
 
     @property
+    def step_displacement(self) -> float | None:
+        """Largest bead displacement relative to the flow per (sub-)step the step adapts to, mm (None: off)."""
+        return self.extras.get("step_displacement")
+
+    @property
     def segment_mass(self) -> float:
         """Mass of one rod segment, g (not used by the overdamped update; kept physical)."""
         return self.fibre_density * math.pi * self.diameter**2 / 4.0 * self.segment_length
@@ -130,6 +135,7 @@ class Model:
             "breakage_model": self.breakage.model,
             "breakage_check_every_steps": self.breakage_every if self.breakage.active else None,
             "break_substeps": self.break_substeps,
+            "step_displacement_mm": self.step_displacement,
         }
 
 
@@ -211,6 +217,7 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
                 "contact_newton_tolerance": v["numerics.contact_newton_tolerance"],
                 "contact_prune": None if v["numerics.contact_prune"] == "auto" else to_model(v["numerics.contact_prune"]),
                 "breakage_start": to_model(v["breakage.start_time"]), "break_substeps": substeps,
+                "step_displacement": _step_displacement(v["numerics.step_displacement"], v["numerics.integrator"], D),
                 "neighbor_skin": None if v["numerics.neighbor_skin"] == "auto" else to_model(v["numerics.neighbor_skin"])},
     )
 
@@ -233,6 +240,14 @@ def _break_substeps(value, integrator: str, dt: float, bending: Bending, zeta: f
         return 1
     alpha = breakage.segment_length / breakage.smallest_radius
     return max(1, int(math.ceil(dt / bending.settle_timestep(zeta, alpha, D) - 1e-9)))
+
+
+def _step_displacement(value, integrator: str, D: float) -> float | None:
+    """The adaptive step's bound on a bead's displacement per step, mm: 'auto' D/3 for the
+    implicit step (the explicit one is far below it at its own stability limits)."""
+    if value == "off" or (value == "auto" and integrator != "implicit"):
+        return None
+    return D / 3.0 if value == "auto" else to_model(value)
 
 
 def _breakage(v: dict, l: float) -> Breakage:

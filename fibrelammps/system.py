@@ -60,6 +60,22 @@ class FibreSystem:
         flat = np.ascontiguousarray(x, dtype=np.float64).ravel()
         self.lmp.scatter_atoms("x", 1, 3, flat.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
 
+    def snapshot(self) -> dict:
+        """Positions, image flags (by tag) and the box tilt: what a step changes (collective)."""
+        n = self.n_atoms
+        image = np.ctypeslib.as_array(self.lmp.gather_atoms("image", 0, 1), shape=(n,)).copy()
+        return {"x": self.positions(), "image": image, "xy": self.box()[3]}
+
+    def restore_snapshot(self, snap: dict) -> None:
+        """Put the positions, image flags and tilt of :meth:`snapshot` back (collective; the next
+        run must re-run LAMMPS' set-up)."""
+        import ctypes
+
+        self.lmp.command(f"change_box all xy final {snap['xy']:.17g} units box")
+        self.scatter_positions(snap["x"])
+        image = np.ascontiguousarray(snap["image"], dtype=np.int32)
+        self.lmp.scatter_atoms("image", 0, 1, image.ctypes.data_as(ctypes.POINTER(ctypes.c_int)))
+
     def atom_count(self) -> int:
         """Atoms LAMMPS holds now (fewer than the scene's when atoms were lost)."""
         return int(self.lmp.get_natoms())

@@ -8,8 +8,9 @@ from __future__ import annotations
 from .base import Context, Operation
 
 #: the fix's global vector: [1] last, [2] mean, [3] largest, [4] residual, [6] solves, [7] iterations,
-#: [8] contact Newton iterations, [9] steps that took any
-_LARGEST, _SOLVES, _ITERATIONS, _NEWTON, _NEWTON_STEPS = 2, 5, 6, 7, 8
+#: [8] contact Newton iterations, [9] steps that took any, [10] the largest displacement of a bead
+#: relative to the flow in one step since the last read (mm; the read starts the next interval)
+_LARGEST, _SOLVES, _ITERATIONS, _NEWTON, _NEWTON_STEPS, _DISPLACEMENT = 2, 5, 6, 7, 8, 9
 _KEYS = ("solves", "iterations", "largest", "newton", "newton_steps")
 
 
@@ -23,6 +24,7 @@ class ImplicitSolverStats(Operation):
     def __init__(self):
         self.before = dict.fromkeys(_KEYS, 0)  # earlier sessions
         self.now = dict(self.before)
+        self.largest_step = 0.0  # largest displacement relative to the flow in one step, mm
 
     def _read(self, sim, index: int) -> float:
         return float(sim.lmp.extract_fix("drag", 0, 1, index))
@@ -31,24 +33,32 @@ class ImplicitSolverStats(Operation):
         return {"solves": int(self._read(sim, _SOLVES)), "iterations": int(self._read(sim, _ITERATIONS)),
                 "newton": int(self._read(sim, _NEWTON)), "newton_steps": int(self._read(sim, _NEWTON_STEPS))}
 
+    def displacement(self, sim) -> float:
+        """The largest displacement of a bead relative to the flow in one step since the last
+        call, mm (collective; the engine's adaptive step asks after every chunk)."""
+        return self._read(sim, _DISPLACEMENT)
+
     def __call__(self, ctx: Context) -> None:
         sim = ctx.sim
+        self.largest_step = max(self.largest_step, ctx.events.get("step_displacement_mm", 0.0))
         got = self._counts(sim)
         # (the packed cell's settling ran on a fix of its own: not counted)
         self.now = {k: self.before[k] + got[k] for k in got}
         self.now["largest"] = max(self.before["largest"], int(self._read(sim, _LARGEST)))
 
     def state(self) -> dict:
-        return dict(self.now)
+        return {**self.now, "largest_step_mm": self.largest_step}
 
     def restore(self, state: dict) -> None:
         # (checkpoints written before the contact iterations existed lack their counts)
         self.before = {k: int(state.get(k, 0)) for k in _KEYS}
         self.now = dict(self.before)
+        self.largest_step = float(state.get("largest_step_mm", 0.0))
 
     def summary(self) -> dict:
         n = self.now["solves"]
         return {"implicit_solver": {"steps": n, "mean_iterations": self.now["iterations"] / n if n else 0.0,
                                     "max_iterations": self.now["largest"],
                                     "contact_newton_iterations": self.now["newton"],
-                                    "steps_with_contact_newton": self.now["newton_steps"]}}
+                                    "steps_with_contact_newton": self.now["newton_steps"],
+                                    "largest_step_displacement_um": 1e3 * self.largest_step}}

@@ -186,6 +186,11 @@ class DumpFile(Operation):
             return []
         return [f"dump_modify {self.dump_id} append yes delay {sim.step + 1}"]
 
+    def cut_back(self) -> None:
+        """Drop what the dump wrote since the last chunk end (a chunk run again; undumped first)."""
+        if self.root and self.path.exists():
+            cut_back(self.path, self.size)
+
     def __call__(self, ctx: Context) -> None:
         if self.root:
             self.size = os.path.getsize(self.path) if self.path.exists() else 0

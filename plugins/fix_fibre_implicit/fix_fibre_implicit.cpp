@@ -180,7 +180,7 @@ class FixFibreImplicit : public Fix {
     }
     time_integrate = 1;
     vector_flag = 1;
-    size_vector = 9;
+    size_vector = 10;
     if (shear_check) {
       force_reneighbor = 1;
       next_reneighbor = -1;
@@ -317,11 +317,15 @@ class FixFibreImplicit : public Fix {
     double **x = atom->x, **v = atom->v;
     const int nlocal = atom->nlocal;
     const double inv_dt = 1.0 / update->dt;
-    for (int i = 0; i < nlocal; i++)
+    double d2 = 0.0;
+    for (int i = 0; i < nlocal; i++) {
       for (int k = 0; k < 3; k++) {
         x[i][k] += sol[3 * i + k];
         v[i][k] = sol[3 * i + k] * inv_dt;
       }
+      d2 = std::max(d2, dot3(&sol[3 * i], &sol[3 * i]));
+    }
+    disp_max = std::max(disp_max, sqrt(d2));
   }
 
   double compute_vector(int n) override
@@ -334,7 +338,13 @@ class FixFibreImplicit : public Fix {
     if (n == 5) return (double) nsolve;
     if (n == 6) return (double) iter_sum;
     if (n == 7) return (double) newton_sum;
-    return (double) newton_steps;
+    if (n == 8) return (double) newton_steps;
+    // [9]: the largest displacement of a bead relative to the flow in one step since the last
+    // read of [9] (collective; the read starts the next interval): how far one step went
+    double all = 0.0;
+    MPI_Allreduce(&disp_max, &all, 1, MPI_DOUBLE, MPI_MAX, world);
+    disp_max = 0.0;
+    return all;
   }
 
   int pack_forward_comm(int n, int *list, double *buf, int, int *) override
@@ -442,6 +452,7 @@ class FixFibreImplicit : public Fix {
   std::vector<double> xhold;
   double hhold[6] = {1.0, 1.0, 1.0, 0.0, 0.0, 0.0}, lohold[3] = {0.0, 0.0, 0.0};
   bigint n_asked = 0;
+  double disp_max = 0.0;  // largest |displacement relative to the flow| of an owned bead in one step, mm
 
 
   // --- the linear response J p, accumulated on owned and ghost atoms -----------------------

@@ -13,7 +13,7 @@ from fibrelammps.config import ConfigError
 
 # a small packed cell whose joints break from the start, at a step 5x the one at which a cut
 # joint's arm moves one diameter (so 'auto' sub-steps)
-CELL = dict(fibres__count=40, fibres__length="0.5 mm", run__duration="0.02 s", run__output_interval="0.002 s",
+CELL = dict(fibres__count=40, fibres__length="0.5 mm", run__duration="0.1 s", run__output_interval="0.01 s",
             breakage__model="probabilistic", breakage__sampling="per_check", breakage__max_radius="600 um",
             numerics__integrator="implicit", run__timestep="2e-4 s")
 
@@ -29,10 +29,18 @@ def _thermo_times(log: str) -> dict:
     return out
 
 
+#: the adaptive step's variants: the break rule alone, neither rule, both (the defaults), and a
+#: displacement bound so tight that chunks are run again
+VARIANTS = {"breaks": dict(numerics__step_displacement="off"),
+            "none": dict(numerics__step_displacement="off", numerics__break_substeps=1),
+            "adaptive": {},
+            "tight": dict(numerics__step_displacement="2 um")}
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("substeps")
-    return {b: run_sim(make_cfg("couette", **CELL, numerics__break_substeps=b), base / str(b)) for b in ("auto", 1)}
+    return {k: run_sim(make_cfg("couette", **{**CELL, **v}), base / k) for k, v in VARIANTS.items()}
 
 
 def _model(scene="couette", **over):
@@ -48,7 +56,7 @@ def test_auto_sub_steps_at_a_large_step_and_not_at_a_small_one():
 
 
 def test_each_check_that_cut_joints_sub_steps_the_next_interval(runs):
-    sim, out, summary = runs["auto"]
+    sim, out, summary = runs["breaks"]
     assert summary["status"] == "complete" and summary["n_breaks"] > 3
     times = sorted({float(r.split(",")[0]) for r in (out / "breaks.csv").read_text().splitlines()[1:]})
     end = summary["simulated_time_s"]
@@ -57,13 +65,15 @@ def test_each_check_that_cut_joints_sub_steps_the_next_interval(runs):
     expect = sum(1 for t in times if t < end - 1e-12)
     assert len(re.findall(r"^undump traj", log, re.M)) == expect
     assert len(re.findall(rf"^run {m} pre yes post no", log, re.M)) == expect  # one step, in m sub-steps
-    assert "undump" not in (runs[1][1] / "log.lammps").read_text()
+    assert "undump" not in (runs["none"][1] / "log.lammps").read_text()
 
 
 def test_sub_steps_keep_the_clock_the_outputs_and_the_flow(runs):
     """Frames at the run's own output steps, LAMMPS' clock at step*dt and the box tilt at the
-    imposed flow's G t Ly (wrapped by the flips), with and without sub-steps."""
+    imposed flow's G t Ly (wrapped by the flips), with and without sub-steps, and with chunks
+    run again from their start."""
     for b, (sim, out, summary) in runs.items():
+        assert summary["status"] == "complete", b
         m = sim.model
         d = read_dump(out / "traj.lammpsdump")
         assert list(d.steps) == list(range(0, m.n_steps + 1, m.output_every)), b
@@ -72,14 +82,23 @@ def test_sub_steps_keep_the_clock_the_outputs_and_the_flow(runs):
         tilt = m.shear_rate * t * ly
         wrapped = tilt - lx * np.round(tilt / lx)
         np.testing.assert_allclose(d.box[:, 3], wrapped, rtol=0, atol=1e-9)
+        assert np.max(np.abs(np.diff(d.box[:, 3]))) > 0.5 * lx[0]  # a flip came in
         clock = _thermo_times((out / "log.lammps").read_text())
         assert clock[m.n_steps] == pytest.approx(m.n_steps * m.dt, rel=1e-9), b
         rows = (out / "lengths.csv").read_text().splitlines()[1:]
         np.testing.assert_allclose([float(r.split(",")[0]) for r in rows],
                                    np.arange(len(rows)) * m.output_every * m.dt, rtol=0, atol=1e-12)
-    a, b = (runs[k][1] for k in ("auto", 1))
-    assert (a / "lengths.csv").read_text().splitlines()[0] == (b / "lengths.csv").read_text().splitlines()[0]
-    assert json.loads((a / "provenance.json").read_text())["derived"]["break_substeps"] > 1
+    assert json.loads((runs["breaks"][1] / "provenance.json").read_text())["derived"]["break_substeps"] > 1
+
+
+def test_a_chunk_that_went_too_far_is_run_again_in_more_sub_steps(runs):
+    """Each accepted (sub-)step moved no bead farther than REJECT bounds relative to the flow."""
+    from fibrelammps.operations.adaptive import REJECT
+
+    tight, adaptive = runs["tight"][2], runs["adaptive"][2]
+    assert tight["steps_run_again"] > 0 and tight["substeps_run"] > adaptive["substeps_run"]
+    assert tight["implicit_solver"]["largest_step_displacement_um"] <= REJECT * 2.0 + 1e-9
+    assert runs["none"][2]["implicit_solver"]["largest_step_displacement_um"] > REJECT * 2.0  # the bound bites
 
 
 def test_the_loop_test_refuses_sub_steps():

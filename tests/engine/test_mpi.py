@@ -82,11 +82,15 @@ def test_implicit_step_on_two_ranks_follows_the_serial_run(tmp_path, newton, bou
     checks. With the contact iterations (the default) the trajectories agree less closely: their
     start is a threshold, which round-off (the ranks' summation order) can tip at a step
     (measured: one step of 200 took an iteration on one layout and not on the other, and the
-    dense cell carried the difference to 1.7e-2 of the motion); the breaks still agree."""
+    dense cell carried the difference to 1.7e-2 of the motion); the breaks still agree. The
+    adaptive step's sub-steps are such a threshold too (the fastest bead's displacement, reduced
+    over the ranks, against numerics.step_displacement): on with the contact iterations (the
+    defaults), off for the plain linear step."""
     args = ["couette", "--set", "run.duration=0.02 s", "--set", "run.output_interval=0.01 s",
             "--set", "numerics.integrator=implicit", "--set", "run.timestep=1e-4 s",
             "--set", "numerics.implicit_tolerance=1e-10", "--set", f"numerics.contact_newton={newton}",
             "--set", "numerics.settle_time=0 s",
+            "--set", f"numerics.step_displacement={'off' if newton == 0 else 'auto'}",
             "--set", "breakage.model=critical", "--set", "breakage.critical_radius=300 um"]
     a, b = _cli_run(tmp_path, "s", 1, args), _cli_run(tmp_path, "m", 2, args)
     pa, pb = read_dump(a / "traj.lammpsdump").positions(), read_dump(b / "traj.lammpsdump").positions()

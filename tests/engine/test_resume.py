@@ -302,14 +302,32 @@ def test_a_run_with_other_settings_is_not_continued(tmp_path):
 
 
 def test_killed_implicit_runs_resume_to_the_uninterrupted_result(tmp_path):
-    """The implicit step resumes bit for bit too (with sub-stepped intervals after breaks): its solve's warm start restarts at every run
+    """The implicit step resumes bit for bit too (with its adaptive sub-steps and a chunk run again): its solve's warm start restarts at every run
     start, and its re-neighbouring reference and reach are set at every set-up, where a
     continued run and the uninterrupted one both have one."""
+    # (a displacement bound tight enough that the adaptive step runs a chunk again, too)
     cell = [*CELL, "--set", "numerics.integrator=implicit", "--set", "run.timestep=1e-4 s",
-            "--set", "run.duration=0.25 s", "--set", "run.checkpoint_interval=100"]
+            "--set", "run.duration=0.25 s", "--set", "run.checkpoint_interval=100",
+            "--set", "numerics.step_displacement=2.5 um"]
     ref, out, said = _kill_and_resume(tmp_path, "killed", seed=3, kills=3, cell=cell)
     assert any("continuing the interrupted run from its checkpoint" in s for s in said)
     assert len((ref / "breaks.csv").read_text().splitlines()) > 5  # joints did break
-    assert "undump traj" in (ref / "log.lammps").read_text()  # and sub-stepped the intervals after
+    summary = json.loads((ref / "summary.json").read_text())
+    assert summary["substepped_steps"] > 100 and summary["steps_run_again"] > 0
     _same_outputs(ref, out)
     assert json.loads((out / "summary.json").read_text())["status"] == "complete"
+
+
+def test_killed_implicit_runs_resume_bit_for_bit_through_a_shear_ramp(tmp_path):
+    """A ramp issues the flow's fix deform anew at every rate step; it keeps its place in the fix
+    list (before the implicit fix, whose end of step brings the ghosts to the remapped
+    positions), as in a continued run's input: unfix and fix moved it behind, and a run continued
+    within a later rate step then differed from the uninterrupted one."""
+    cell = [*CELL, "--set", "numerics.integrator=implicit", "--set", "run.timestep=1e-4 s",
+            "--set", "run.duration=0.1 s", "--set", "run.checkpoint_interval=50",
+            "--set", "flow.ramp_time=0.08 s", "--set", "flow.ramp_steps=8"]
+    ref, out, said = _kill_and_resume(tmp_path, "killed", seed=5, kills=2, cell=cell)
+    resumed = json.loads((out / "summary.json").read_text())["resumed_at_steps"]
+    # continued in the middle of a later rate step (each is 100 steps)
+    assert any(100 < s < 800 and s % 100 for s in resumed), resumed
+    _same_outputs(ref, out)
