@@ -342,6 +342,11 @@ class Simulation:
         """Run chunk by chunk; a chunk ends where an operation or the phase schedule asks."""
         phases = self.model.phases()
         total = self.model.n_steps
+        if self.step == 0:
+            # the first frame before the first chunk: a chunk run again goes back to its own start
+            self.lmp.command("run 0 post no")
+            self.operation("dump")(Context(self, 0))
+
         while self.step < total:
             k = next(i for i, ph in enumerate(phases) if self.step < ph["stop"])
             if k != self.phase:
@@ -355,6 +360,12 @@ class Simulation:
             except Exception as exc:  # LAMMPS' own error: lost or stretched-apart atoms, a style's guard
                 raise self._lammps_error(exc, stop) from None
             self.step = stop
+            if stop == ph["stop"] and k + 1 < len(phases):
+                # the next rate step begins here, before the operations (and a checkpoint) act: a
+                # continued run then starts in it, with its fix deform in the checkpoint (LAMMPS
+                # gives a checkpoint's fix state to every fix of that ID defined before the
+                # session's first set-up, so a switch there would take back the old tilt origin)
+                self._switch_phase(k + 1, phases[k + 1])
             ctx = Context(self, stop)
             if d is not None:
                 ctx.events["step_displacement_mm"] = d
@@ -400,7 +411,9 @@ class Simulation:
         self.system.restore_snapshot(snap)
         self.lmp.commands_list([f"reset_timestep {self.step} time {self.step * self.model.dt:.12g}",
                                 self._flow_command(ph["rate"]),
-                                *dump.define_commands(self.model.output_every, append=True)])
+                                *dump.define_commands(self.model.output_every, append=True),
+                                # (the file holds this step's frame already)
+                                f"dump_modify {dump.dump_id} delay {self.step + 1}"])
         self._deform_start = self.step
         self._setup = True
 

@@ -319,15 +319,18 @@ def test_killed_implicit_runs_resume_to_the_uninterrupted_result(tmp_path):
 
 
 def test_killed_implicit_runs_resume_bit_for_bit_through_a_shear_ramp(tmp_path):
-    """A ramp issues the flow's fix deform anew at every rate step; it keeps its place in the fix
+    """A ramp issues the flow's fix deform anew at every rate step. It keeps its place in the fix
     list (before the implicit fix, whose end of step brings the ghosts to the remapped
     positions), as in a continued run's input: unfix and fix moved it behind, and a run continued
-    within a later rate step then differed from the uninterrupted one."""
+    within a later rate step then differed from the uninterrupted one. And a run continued at a
+    rate step's first step starts in that step: switched there, LAMMPS gave the new fix the
+    checkpoint's tilt origin (the box jumped by 0.03 mm)."""
     cell = [*CELL, "--set", "numerics.integrator=implicit", "--set", "run.timestep=1e-4 s",
             "--set", "run.duration=0.1 s", "--set", "run.checkpoint_interval=50",
             "--set", "flow.ramp_time=0.08 s", "--set", "flow.ramp_steps=8"]
     ref, out, said = _kill_and_resume(tmp_path, "killed", seed=5, kills=2, cell=cell)
     resumed = json.loads((out / "summary.json").read_text())["resumed_at_steps"]
-    # continued in the middle of a later rate step (each is 100 steps)
-    assert any(100 < s < 800 and s % 100 for s in resumed), resumed
+    # continued within the ramp after its first rate step (each is 100 steps; a checkpoint at a
+    # step's start holds that step's fix deform: the switch comes before the operations)
+    assert any(100 <= s < 800 for s in resumed), resumed
     _same_outputs(ref, out)

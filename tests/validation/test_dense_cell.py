@@ -56,8 +56,10 @@ def test_a_too_weak_A_trips_the_warning(tmp_path):
 
 
 # a cell whose packing bends joints up to the 0.5 rad limit: 150 fibres of 1 mm at 30 wt%
+# (the adaptive step off: what the settling does for the large step itself)
 PACKED = dict(fibres__count=150, fibres__length="1.0 mm", numerics__integrator="implicit",
-              run__timestep="2.4e-4 s", run__duration="1.2e-3 s", run__output_interval="2.4e-4 s")
+              run__timestep="2.4e-4 s", run__duration="1.2e-3 s", run__output_interval="2.4e-4 s",
+              numerics__step_displacement="off")
 
 
 def test_the_packed_cell_settles_at_rest_before_a_large_step(tmp_path):

@@ -183,7 +183,8 @@ def _pressed_crossing(tmp_path, dt, newton, push, name):
     topo = Topology.from_chains([up, lo], np.array([1.2, 1.2, 1.2]), 1e-7)
     cfg = make_cfg("couette", fibres__length="0.6 mm", flow__shear_rate="0 1/s", contact__A="500 mN",
                    hydro__rotational_friction=False, run__timestep=f"{dt!r} s", run__duration=f"{10 * dt!r} s",
-                   run__output_interval=f"{dt!r} s", numerics__contact_newton=newton, **IMPLICIT)
+                   run__output_interval=f"{dt!r} s", numerics__contact_newton=newton,
+                   numerics__step_displacement="off", **IMPLICIT)  # the one large step itself
     extra = ["group upmid id 3 4", "group lomid id 9 10",
              f"fix pushdown upmid addforce 0.0 {-push / 2!r} 0.0", f"fix pushup lomid addforce 0.0 {push / 2!r} 0.0"]
     sim, out, summary = run_sim(cfg, tmp_path / name, topology=topo, extra_commands=extra)

@@ -124,7 +124,7 @@ def test_a_chain_is_solved_exactly_by_its_preconditioner(tmp_path, n_fibres, len
     cfg = make_cfg("couette", fibres__count=n_fibres, fibres__length=length, flow__shear_rate=G,
                    contact__A="1e-9 mN", run__duration="0.01 s", run__timestep="2.5e-4 s",
                    run__output_interval="0.005 s", numerics__settle_time="0 s", numerics__contact_newton=0,
-                   **IMPLICIT)
+                   numerics__step_displacement="off", **IMPLICIT)  # one solve per step
     sim, out, summary = run_sim(cfg, tmp_path / "free")
     m = sim.model
     assert m.dt > 4 * m.timestep.explicit_limits["bending"] and m.dt > 20 * m.drag.zeta / (2 * m.bonds.k)
@@ -157,17 +157,21 @@ def test_dense_cell_holds_its_contacts_and_breaks(tmp_path, dt, strain):
 
 
 def test_ten_times_the_default_A_runs_at_a_shorter_step_or_says_to_take_one(tmp_path):
-    """A hard case of issue 9: A at 10x the default (5000 mN). At 1e-4 s the linearised step
-    cannot hold the start's contact loads: the run stops and names run.timestep; at 2e-5 s (still
-    110x the explicit contact limit) it runs, its contacts hold, and joints break."""
+    """A hard case of issue 9: A at 10x the default (5000 mN). At a fixed 1e-4 s the linearised
+    step cannot hold the start's contact loads: the run stops and names run.timestep; at 2e-5 s
+    (still 110x the explicit contact limit) it runs, its contacts hold, and joints break. With the
+    adaptive step (the default) 1e-4 s runs too: it takes the shorter steps where beads move fast."""
     from fibrelammps.diagnosis import SimulationUnstable
 
     base = dict(contact__A="5000 mN", run__duration="0.03 s", breakage__model="critical",
                 breakage__critical_radius="200 um", **CELL, **IMPLICIT)
+    fixed = dict(numerics__step_displacement="off", numerics__break_substeps=1)
     with pytest.raises(SimulationUnstable, match=r"lower run\.timestep"):
-        run_sim(make_cfg("couette", run__timestep="1e-4 s", **base), tmp_path / "big")
-    sim, out, summary = run_sim(make_cfg("couette", run__timestep="2e-5 s", **base), tmp_path / "small")
-    assert sim.model.dt > 100 * sim.model.timestep.explicit_limits["contacts"]
-    c = pd.read_csv(out / "contacts.csv")
-    assert (c.min_between_D >= 0.8).all() and (c.min_image_D >= 0.8).all()
-    assert summary["status"] == "complete" and summary["n_breaks"] > 0
+        run_sim(make_cfg("couette", run__timestep="1e-4 s", **base, **fixed), tmp_path / "big")
+    for name, over in (("small", dict(run__timestep="2e-5 s", **fixed)), ("adaptive", dict(run__timestep="1e-4 s"))):
+        sim, out, summary = run_sim(make_cfg("couette", **base, **over), tmp_path / name)
+        assert sim.model.dt > 100 * sim.model.timestep.explicit_limits["contacts"]
+        c = pd.read_csv(out / "contacts.csv")
+        assert (c.min_between_D >= 0.8).all() and (c.min_image_D >= 0.8).all(), name
+        assert summary["status"] == "complete" and summary["n_breaks"] > 0, name
+    assert summary["substepped_steps"] > 0
