@@ -342,10 +342,6 @@ class Simulation:
         """Run chunk by chunk; a chunk ends where an operation or the phase schedule asks."""
         phases = self.model.phases()
         total = self.model.n_steps
-        if self.step == 0:
-            # the first frame before the first chunk: a chunk run again goes back to its own start
-            self.lmp.command("run 0 post no")
-            self.operation("dump")(Context(self, 0))
 
         while self.step < total:
             k = next(i for i, ph in enumerate(phases) if self.step < ph["stop"])
@@ -411,9 +407,13 @@ class Simulation:
         self.system.restore_snapshot(snap)
         self.lmp.commands_list([f"reset_timestep {self.step} time {self.step * self.model.dt:.12g}",
                                 self._flow_command(ph["rate"]),
-                                *dump.define_commands(self.model.output_every, append=True),
-                                # (the file holds this step's frame already)
-                                f"dump_modify {dump.dump_id} delay {self.step + 1}"])
+                                *dump.define_commands(self.model.output_every, append=True)])
+        if dump.size == 0:
+            # the run's first chunk: its t = 0 frame, written by the chunk's set-up, went too
+            self.lmp.command("run 0 post no")
+            dump(Context(self, self.step))
+        else:  # the file holds this step's frame already
+            self.lmp.command(f"dump_modify {dump.dump_id} delay {self.step + 1}")
         self._deform_start = self.step
         self._setup = True
 
