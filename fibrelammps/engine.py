@@ -105,6 +105,7 @@ class Simulation:
         self._wall_before = 0.0  # wall time of earlier sessions of this run, s
         self._setup = True
         self._deform_start = 0  # the step at which the flow's fix deform was issued (its tilt's origin)
+        self.step_before = 0  # the step the current chunk started from
         self._rate_now = m.phases()[0]["rate"]
         self.started = None
         self.operations = self._scene_operations(rng, strengths, progress) + list(operations)
@@ -342,10 +343,9 @@ class Simulation:
         """Run chunk by chunk; a chunk ends where an operation or the phase schedule asks."""
         phases = self.model.phases()
         total = self.model.n_steps
-
         while self.step < total:
             k = next(i for i, ph in enumerate(phases) if self.step < ph["stop"])
-            if k != self.phase:
+            if k != self.phase:  # (a checkpoint written before the switch came at a chunk's end)
                 self._switch_phase(k, phases[k])
             ph = phases[k]
             stops = [ph["stop"]] + [op.next_stop(self.step) for op in self.operations]
@@ -405,9 +405,7 @@ class Simulation:
         self.lmp.command(f"undump {dump.dump_id}")
         dump.cut_back()
         self.system.restore_snapshot(snap)
-        self.lmp.commands_list([f"reset_timestep {self.step} time {self.step * self.model.dt:.12g}",
-                                self._flow_command(ph["rate"]),
-                                *dump.define_commands(self.model.output_every, append=True)])
+        self.lmp.commands_list([*self._clock_to(self.step), self._flow_command(ph["rate"])])
         if dump.size == 0:
             # the run's first chunk: its t = 0 frame, written by the chunk's set-up, went too
             self.lmp.command("run 0 post no")
@@ -427,14 +425,18 @@ class Simulation:
         the operations act on the step, as an unbroken run does.
         """
         dt = self.model.dt
-        dump = self.operation("dump")
-        cmds = [f"undump {dump.dump_id}", f"timestep {dt / m:.12g}", f"run {(stop - self.step) * m} pre yes post no",
-                f"timestep {dt:.12g}", f"reset_timestep {stop} time {stop * dt:.12g}",
-                *dump.define_commands(self.model.output_every, append=True)]
+        cmds = [f"undump {self.operation('dump').dump_id}", f"timestep {dt / m:.12g}",
+                f"run {(stop - self.step) * m} pre yes post no", f"timestep {dt:.12g}", *self._clock_to(stop)]
         if stop % self.model.output_every == 0:
             cmds.append("run 0 post no")
         self.lmp.commands_list(cmds)
         self._setup = True
+
+    def _clock_to(self, step: int) -> list[str]:
+        """LAMMPS' step counter and clock to the run's ``step``, and the dump defined again
+        (appending): LAMMPS resets its counter only while no dump is defined (undump first)."""
+        return [f"reset_timestep {step} time {step * self.model.dt:.12g}",
+                *self.operation("dump").define_commands(self.model.output_every, append=True)]
 
     def _switch_phase(self, k: int, ph: dict) -> None:
         """Switch the shear rate (a new fix deform measures tilt from the phase start)."""
