@@ -383,6 +383,8 @@ class Simulation:
         solver = self.operation("implicit_solver")
         step = self.operation("adaptive_step")
         snap = self.system.snapshot() if solver is not None and step.bound is not None else None
+        if snap is not None:
+            snap["dump_bytes"] = self.operation("dump").bytes_now()
         while True:
             if step.substeps > 1:
                 self._run_substeps(stop, step.substeps)
@@ -403,10 +405,11 @@ class Simulation:
         has pending belongs to the chunk undone)."""
         dump = self.operation("dump")
         self.lmp.command(f"undump {dump.dump_id}")
-        dump.cut_back()
+        dump.cut_back(snap["dump_bytes"])
         self.system.restore_snapshot(snap)
         self.lmp.commands_list([*self._clock_to(self.step), self._flow_command(ph["rate"])])
-        if dump.size == 0:
+        # only rank 0 knows the file, and every rank must issue the same commands
+        if self.agree(int(snap["dump_bytes"] == 0) if self.rundir.rank == 0 else 0):
             # the run's first chunk: its t = 0 frame, written by the chunk's set-up, went too
             self.lmp.command("run 0 post no")
             dump(Context(self, self.step))

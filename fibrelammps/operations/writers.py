@@ -186,10 +186,15 @@ class DumpFile(Operation):
             return []
         return [f"dump_modify {self.dump_id} append yes delay {sim.step + 1}"]
 
-    def cut_back(self) -> None:
-        """Drop what the dump wrote since the last chunk end (a chunk run again; undumped first)."""
+    def bytes_now(self) -> int:
+        """The file's size now on rank 0 (0 elsewhere, and before the file exists)."""
+        return os.path.getsize(self.path) if self.root and self.path.exists() else 0
+
+    def cut_back(self, size: int) -> None:
+        """Drop what the dump wrote after the file had ``size`` bytes (a chunk run again from
+        its start, whose size :meth:`bytes_now` read; undumped first)."""
         if self.root and self.path.exists():
-            cut_back(self.path, self.size)
+            cut_back(self.path, size)
 
     def __call__(self, ctx: Context) -> None:
         if self.root:

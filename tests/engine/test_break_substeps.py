@@ -105,3 +105,17 @@ def test_the_loop_test_refuses_sub_steps():
     with pytest.raises(ConfigError, match="numerics.break_substeps"):
         make_cfg("loop-test", numerics__break_substeps=3)
     assert _model("loop-test").break_substeps == 1
+
+
+def test_chunks_run_again_before_the_first_output_keep_the_t0_frame(tmp_path):
+    """A chunk run again goes back to the dump file as it stood at the chunk's start: with one
+    output interval for the whole run, every chunk run again comes before the first output (the
+    first chunk, whose set-up wrote the t = 0 frame, and later ones), and the t = 0 frame stays,
+    once."""
+    sim, out, summary = run_sim(make_cfg("couette", **{**CELL, **VARIANTS["tight"], "run__duration": "0.02 s",
+                                                      "run__output_interval": "0.02 s"}), tmp_path / "r")
+    assert summary["status"] == "complete" and summary["steps_run_again"] >= 2
+    d = read_dump(out / "traj.lammpsdump")
+    assert list(d.steps) == [0, sim.model.n_steps]
+    first = (out / "traj.lammpsdump").read_text().split("ITEM: TIMESTEP\n")[1:]
+    assert [int(f.split("\n", 1)[0]) for f in first] == [0, sim.model.n_steps]

@@ -17,12 +17,12 @@ MPIRUN = Path(sys.executable).with_name("mpirun")
 pytestmark = pytest.mark.skipif(not MPIRUN.exists() and not shutil.which("mpirun"), reason="no mpirun")
 
 
-def _cli_run(tmp_path, name, ranks, args):
+def _cli_run(tmp_path, name, ranks, args, timeout=600):
     """``fibrelammps run ARGS --quiet --out tmp_path/name`` on ``ranks`` MPI ranks; its run directory."""
     cmd = [sys.executable, "-m", "fibrelammps.cli", "run", *args, "--quiet", "--out", str(tmp_path / name)]
     if ranks > 1:
         cmd = [str(MPIRUN if MPIRUN.exists() else shutil.which("mpirun")), "-np", str(ranks), *cmd]
-    r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=600,
+    r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=timeout,
                        env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     return tmp_path / name
@@ -100,6 +100,26 @@ def test_implicit_step_on_two_ranks_follows_the_serial_run(tmp_path, newton, bou
     ba, bb = (pd.read_csv(d / "breaks.csv") for d in (a, b))
     assert len(ba) > 5 and ba.iloc[:, :5].equals(bb.iloc[:, :5])  # the same joints, at the same checks
     assert np.allclose(ba.iloc[:, 5], bb.iloc[:, 5], rtol=1e-9 if newton == 0 else 1e-3)
+
+
+def test_chunks_run_again_on_two_ranks(tmp_path):
+    """A chunk run again from its start issues the same LAMMPS commands on every rank. Only
+    rank 0 knows the dump file's size, and the ranks once decided from it apart: rank 1 wrote the
+    start's frame again (a set-up) while rank 0 ran the sub-steps, and both waited on each other
+    for good (found in the paper cell at a displacement bound of 2 D). The bound here is so tight
+    that chunks after the first are run again."""
+    args = ["couette", "--set", "run.duration=0.03 s", "--set", "run.output_interval=0.005 s",
+            "--set", "numerics.integrator=implicit", "--set", "run.timestep=2e-4 s",
+            "--set", "numerics.step_displacement=0.5 um", "--set", "numerics.settle_time=0 s",
+            "--set", "breakage.model=critical", "--set", "breakage.critical_radius=300 um"]
+    out = _cli_run(tmp_path, "m", 2, args, timeout=300)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "complete" and s["mpi_ranks"] == 2
+    d = read_dump(out / "traj.lammpsdump")
+    every = round(0.005 / 2e-4)
+    assert list(d.steps) == list(range(0, s["steps"] + 1, every))
+    # chunks were run again after the first output (where the ranks' views of the file differed)
+    assert s["steps_run_again"] > 2 and "dump_modify traj delay" in (out / "log.lammps").read_text()
 
 
 SLOW_RANK0 = """
