@@ -179,6 +179,8 @@ class Simulation:
             "bend_K": f"{m.bending.K:.12g}",
             "implicit_tol": f"{m.extras['implicit_tolerance']:.6g}",
             "contact_newton": f"{m.extras['contact_newton']} {m.extras['contact_newton_tolerance']:.6g}",
+            # with the adaptive step a bond past l_max is run again, not an error on one rank
+            "implicit_stretch": "retry" if m.step_displacement is not None else "error",
             "rotational_friction": self.rotfric_kind or "none",
             "output_every": m.output_every,
             "dt": f"{m.dt:.12g}",
@@ -353,6 +355,8 @@ class Simulation:
             self.step_before = self.step
             try:
                 d = self._run_chunk(ph, stop)
+            except SimulationUnstable:
+                raise
             except Exception as exc:  # LAMMPS' own error: lost or stretched-apart atoms, a style's guard
                 raise self._lammps_error(exc, stop) from None
             self.step = stop
@@ -377,8 +381,10 @@ class Simulation:
         numerics.step_displacement (:mod:`~fibrelammps.operations.adaptive`) is run again from its start in more sub-steps: the step
         linearised its contacts where they stood, and one that goes that far can carry a pair
         through (measured in the paper cell: a 2.4e-4 s step that moved a bead 3.2 D stretched a
-        bond past l_max in the next). The break rule and the controller of the next chunk keep
-        such repeats rare.
+        bond past l_max in the next). A chunk in which the contact style met a bond past l_max
+        (recorded by the fix's ``stretch retry``, on every rank alike) is run again in at least
+        twice the sub-steps too. The break rule and the controller of the next chunk keep such
+        repeats rare.
         """
         solver = self.operation("implicit_solver")
         step = self.operation("adaptive_step")
@@ -395,7 +401,12 @@ class Simulation:
             if solver is None:
                 return None
             d = solver.displacement(self)
-            if snap is None or not step.retry(d):
+            stretched = solver.stretched(self)  # (only with the adaptive step: the fix's stretch retry)
+            if stretched > 0.0:
+                if snap is None or not step.retry(d, stretched=True):
+                    raise diagnose(f"a bond stretched to {stretched:.4g} mm, past l_max, in {step.substeps} "
+                                   f"sub-steps per step", stop, self.model, self.cfg, self.contact_dt_limit())
+            elif snap is None or not step.retry(d):
                 return d
             self._restore_chunk_start(snap, ph)
 

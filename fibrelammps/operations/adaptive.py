@@ -39,13 +39,16 @@ class AdaptiveStep(Operation):
         self.substeps = 1  # of the next chunk
         self.substepped = [0, 0]  # steps run in sub-steps, and their sub-steps
         self.run_again = 0  # chunks run again in more sub-steps
+        self.run_again_stretched = 0  # of those, for a bond past l_max
 
-    def retry(self, d: float) -> bool:
-        """Whether a chunk that moved a bead by ``d`` (mm) in one (sub-)step is run again; if so,
-        with more sub-steps (at least twice as many)."""
-        if self.bound is None or d <= REJECT * self.bound or self.substeps >= MAX_SUBSTEPS:
+    def retry(self, d: float, stretched: bool = False) -> bool:
+        """Whether a chunk that moved a bead by ``d`` (mm) in one (sub-)step, or in which a bond
+        went past l_max (``stretched``), is run again; if so, with more sub-steps (at least
+        twice as many)."""
+        if self.bound is None or self.substeps >= MAX_SUBSTEPS or (d <= REJECT * self.bound and not stretched):
             return False
         self.run_again += 1
+        self.run_again_stretched += int(stretched)
         self.substeps = min(MAX_SUBSTEPS, max(2 * self.substeps, math.ceil(self.substeps * d / self.bound - 1e-9)))
         return True
 
@@ -67,13 +70,15 @@ class AdaptiveStep(Operation):
         self.substeps = m
 
     def state(self) -> dict:
-        return {"substeps": self.substeps, "substepped": list(self.substepped), "run_again": self.run_again}
+        return {"substeps": self.substeps, "substepped": list(self.substepped), "run_again": self.run_again,
+                "run_again_stretched": self.run_again_stretched}
 
     def restore(self, state: dict) -> None:
         self.substeps = int(state["substeps"])
         self.substepped = [int(v) for v in state["substepped"]]
         self.run_again = int(state["run_again"])
+        self.run_again_stretched = int(state.get("run_again_stretched", 0))  # (older checkpoints lack it)
 
     def summary(self) -> dict:
         return {"substepped_steps": self.substepped[0], "substeps_run": self.substepped[1],
-                "steps_run_again": self.run_again}
+                "steps_run_again": self.run_again, "steps_run_again_stretched": self.run_again_stretched}

@@ -23,6 +23,12 @@ struct FibreContactLink {
 // to `reach`): geometry only, for pairs that the step may bring into range.
 struct FibreContactJacobian {
   int enabled = 0;
+  // A bond longer than l_max voids the style's cutoffs. With tolerate_stretch (set by the fix
+  // when its driver runs such a step again, `stretch retry`) the style records the longest one
+  // it met in `stretched` (mm; the fix reads, reduces and resets it) and goes on, instead of
+  // stopping on the one rank that met it.
+  int tolerate_stretch = 0;
+  double stretched = 0.0;
   std::vector<FibreContactLink> links;
   double A = 0.0, B = 1.0, D = 1.0, d_cut = 0.0, ex_cut = 0.0, reach = 0.0;
 

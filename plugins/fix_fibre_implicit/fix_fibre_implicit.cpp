@@ -167,6 +167,15 @@ class FixFibreImplicit : public Fix {
           sweep = false;
         else
           error->all(FLERR, "fix fibre/implicit: precondition must be sgs or jacobi");
+      } else if (strcmp(arg[iarg], "stretch") == 0) {
+        // stretch retry: a bond past l_max that the contact style meets is recorded (vector
+        // [11]) for the driver, which runs the step again in sub-steps; error: the style stops
+        if (strcmp(arg[iarg + 1], "retry") == 0)
+          stretch_retry = true;
+        else if (strcmp(arg[iarg + 1], "error") == 0)
+          stretch_retry = false;
+        else
+          error->all(FLERR, "fix fibre/implicit: stretch must be retry or error");
       } else if (strcmp(arg[iarg], "reneighbor") == 0) {
         if (strcmp(arg[iarg + 1], "shear") == 0)
           shear_check = true;
@@ -175,12 +184,12 @@ class FixFibreImplicit : public Fix {
         else
           error->all(FLERR, "fix fibre/implicit: reneighbor must be shear or lammps");
       } else
-        error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, maxiter, contacts, precondition or "
-                   "reneighbor", arg[iarg]);
+        error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, maxiter, contacts, precondition, "
+                   "stretch or reneighbor", arg[iarg]);
     }
     time_integrate = 1;
     vector_flag = 1;
-    size_vector = 10;
+    size_vector = 11;
     if (shear_check) {
       force_reneighbor = 1;
       next_reneighbor = -1;
@@ -220,6 +229,7 @@ class FixFibreImplicit : public Fix {
         jac = (FibreContactJacobian *) p->extract("jacobian", dim);
         if (!jac) error->all(FLERR, "fix fibre/implicit: this pair fibre/contact hands over no links");
         jac->enabled = 1;
+        jac->tolerate_stretch = stretch_retry ? 1 : 0;
       } else if (comm->me == 0)
         error->warning(FLERR, "fix fibre/implicit: pair style {} is integrated explicitly (no links)",
                        force->pair_style);
@@ -339,9 +349,17 @@ class FixFibreImplicit : public Fix {
     if (n == 6) return (double) iter_sum;
     if (n == 7) return (double) newton_sum;
     if (n == 8) return (double) newton_steps;
+    double all = 0.0;
+    if (n == 10) {
+      // [10]: the longest bond past l_max that the contact style met since the last read of
+      // [10] (0: none; collective, the read resets it)
+      double mine = jac ? jac->stretched : 0.0;
+      if (jac) jac->stretched = 0.0;
+      MPI_Allreduce(&mine, &all, 1, MPI_DOUBLE, MPI_MAX, world);
+      return all;
+    }
     // [9]: the largest displacement of a bead relative to the flow in one step since the last
     // read of [9] (collective; the read starts the next interval): how far one step went
-    double all = 0.0;
     MPI_Allreduce(&disp_max, &all, 1, MPI_DOUBLE, MPI_MAX, world);
     disp_max = 0.0;
     return all;
@@ -453,6 +471,7 @@ class FixFibreImplicit : public Fix {
   double hhold[6] = {1.0, 1.0, 1.0, 0.0, 0.0, 0.0}, lohold[3] = {0.0, 0.0, 0.0};
   bigint n_asked = 0;
   double disp_max = 0.0;  // largest |displacement relative to the flow| of an owned bead in one step, mm
+  bool stretch_retry = false;    // stretch retry: bonds past l_max recorded, not an error
 
 
   // --- the linear response J p, accumulated on owned and ghost atoms -----------------------

@@ -598,7 +598,7 @@ class PairFibreContact : public Pair {
   double cut_bead = 1.0, e_shift = 0.0, small_len2 = 0.0, ex_cut = 0.0;
   bool shift_force = false;
   double prune = 0.0;    // pair-list margin M (0: rebuild the list at every step)
-  FibreContactJacobian jac;    // filled when fix fibre/implicit asks for it
+  mutable FibreContactJacobian jac;    // filled when fix fibre/implicit asks for it (and its stretch record)
   int seg_index;
 
   int nmax;
@@ -946,13 +946,17 @@ class PairFibreContact : public Pair {
     const Piece &pj = pieces[j];
     // the partner is there, but the piece is longer than l_max: a stretched bond, not a
     // thin ghost shell (the remedy differs)
-    if (is_segment(pj.kind))
+    if (is_segment(pj.kind)) {
+      if (jac.tolerate_stretch) {
+        jac.stretched = std::max(jac.stretched, bond_length(pj));
+        return;
+      }
       error->one(FLERR,
                  "pair fibre/contact: the bond of ghost atom {} is {:.6g} long, beyond l_max = {:.6g}: "
                  "a bond stretched past l_max (the step or the load is too large for the bonds: "
                  "lower the time step)",
                  tag[j], bond_length(pj), l_max);
-    else
+    } else
       error->one(FLERR,
                  "pair fibre/contact: bonded partner of ghost atom {} not present; set "
                  "comm_modify cutoff >= 3*l_max + d_cut + skin = {:.8g}",
@@ -1213,6 +1217,10 @@ class PairFibreContact : public Pair {
     const Piece &pc = pieces[a];
     if (!is_segment(pc.kind)) return;
     const double len = bond_length(pc);
+    if (len > l_max && jac.tolerate_stretch) {
+      jac.stretched = std::max(jac.stretched, len);
+      return;
+    }
     if (len > l_max)
       error->one(FLERR,
                  "pair fibre/contact: bond {}-{} has length {:.6g} > l_max = {:.6g} (raise "

@@ -175,3 +175,20 @@ def test_ten_times_the_default_A_runs_at_a_shorter_step_or_says_to_take_one(tmp_
         assert (c.min_between_D >= 0.8).all() and (c.min_image_D >= 0.8).all(), name
         assert summary["status"] == "complete" and summary["n_breaks"] > 0, name
     assert summary["substepped_steps"] > 0
+
+
+def test_a_chunk_that_stretched_a_bond_past_l_max_is_run_again(tmp_path):
+    """The contact style's guard against a bond longer than l_max (its cutoffs assume none) stops
+    the run on the one rank that meets it, inside a chunk, where the chunk cannot be run again.
+    With the adaptive step the implicit fix's ``stretch retry`` has the style record the bond
+    instead, reduced over the ranks, and the chunk is run again in more sub-steps. The case: the
+    10x-A cell at 1e-4 s with the bound 12.7 um, which stopped at 0.03 s on a bond past l_max
+    before (measured), completes."""
+    base = dict(contact__A="5000 mN", run__duration="0.03 s", breakage__model="critical",
+                breakage__critical_radius="200 um", run__timestep="1e-4 s", numerics__step_displacement="12.7 um",
+                **CELL, **IMPLICIT)
+    sim, out, summary = run_sim(make_cfg("couette", **base), tmp_path / "r")
+    assert summary["status"] == "complete" and summary["n_breaks"] > 0
+    assert summary["steps_run_again_stretched"] >= 1
+    assert summary["max_bond_strain"] < 0.25  # the chunk that stretched it was not kept
+    assert "stretch retry" in (out / "in.lammps").read_text()
