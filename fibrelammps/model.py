@@ -243,11 +243,14 @@ def _break_substeps(value, integrator: str, dt: float, bending: Bending, zeta: f
 
 
 def _step_displacement(value, integrator: str, D: float) -> float | None:
-    """The adaptive step's bound on a bead's displacement per step, mm: 'auto' D/3 for the
-    implicit step (the explicit one is far below it at its own stability limits)."""
+    """The adaptive step's bound on a bead's displacement per step, mm: 'auto' 2D/3 for the
+    implicit step (the explicit one is far below it at its own stability limits). On the paper
+    cell's plateau the fastest bead, a short fragment's end, moves 6-9 um per 2.4e-4 s: D/3 split
+    nearly every step in two, 2D/3 runs there 1.45-1.51x faster with the same breaks while the
+    cell breaks (runs/paper/step_bound)."""
     if value == "off" or (value == "auto" and integrator != "implicit"):
         return None
-    return D / 3.0 if value == "auto" else to_model(value)
+    return 2.0 * D / 3.0 if value == "auto" else to_model(value)
 
 
 def _breakage(v: dict, l: float) -> Breakage:

@@ -278,6 +278,7 @@ class FixFibreImplicit : public Fix {
     // defined before this fix, moved the owned atoms only): what end-of-step computes read,
     // e.g. bond lengths across rank or periodic boundaries, is then a state of the scheme
     comm->forward_comm();
+    if (stretch_retry && jac && bond_limit > 0.0 && !halted) guard_bonds();
     if (!shear_check) return;
     const int nlocal = atom->nlocal;
     double **x = atom->x;
@@ -318,11 +319,22 @@ class FixFibreImplicit : public Fix {
       const double *cb = (const double *) p->extract("cut_bead", dim);
       const double *dc = (const double *) p->extract("d_cut", dim);
       if (cb && dc) reach += *cb - *dc;    // 2 l_max
+      const double *lm = (const double *) p->extract("l_max", dim);
+      bond_limit = lm ? *lm : 0.0;
     }
+    halted = false;    // a new run: the driver has put the chunk back
   }
 
   void final_integrate() override
   {
+    if (halted) {
+      // a bond went past l_max earlier in this run (stretch retry): the driver runs the chunk
+      // again, so the rest of it stands still rather than stretch the bond beyond the ghost
+      // shell (where LAMMPS' own bond check stops the run on one rank)
+      double **v = atom->v;
+      for (int i = 0; i < atom->nlocal; i++) v[i][0] = v[i][1] = v[i][2] = 0.0;
+      return;
+    }
     solve();
     double **x = atom->x, **v = atom->v;
     const int nlocal = atom->nlocal;
@@ -336,6 +348,30 @@ class FixFibreImplicit : public Fix {
       d2 = std::max(d2, dot3(&sol[3 * i], &sol[3 * i]));
     }
     disp_max = std::max(disp_max, sqrt(d2));
+  }
+
+  // stretch retry: the longest bond at this step's end, over the ranks; past l_max it is
+  // recorded for the driver (as the contact style records the ones it meets) and the fix halts
+  void guard_bonds()
+  {
+    double **x = atom->x;
+    double longest = 0.0;
+    if (force->bond) {
+      int **bl = neighbor->bondlist;
+      for (int n = 0; n < neighbor->nbondlist; n++) {
+        if (bl[n][2] <= 0) continue;
+        const double *a = x[bl[n][0]], *b = x[bl[n][1]];
+        const double d[3] = {a[0] - b[0], a[1] - b[1], a[2] - b[2]};
+        longest = std::max(longest, dot3(d, d));
+      }
+    }
+    double all = 0.0;
+    MPI_Allreduce(&longest, &all, 1, MPI_DOUBLE, MPI_MAX, world);
+    all = sqrt(all);
+    if (all > bond_limit) {
+      halted = true;
+      jac->stretched = std::max(jac->stretched, all);
+    }
   }
 
   double compute_vector(int n) override
@@ -472,6 +508,8 @@ class FixFibreImplicit : public Fix {
   bigint n_asked = 0;
   double disp_max = 0.0;  // largest |displacement relative to the flow| of an owned bead in one step, mm
   bool stretch_retry = false;    // stretch retry: bonds past l_max recorded, not an error
+  bool halted = false;           // a bond went past l_max in this run: no more motion until the next
+  double bond_limit = 0.0;       // the contact style's l_max (0: no guard)
 
 
   // --- the linear response J p, accumulated on owned and ghost atoms -----------------------

@@ -584,6 +584,7 @@ class PairFibreContact : public Pair {
     dim = 0;
     if (strcmp(str, "cut_bead") == 0) return (void *) &cut_bead;
     if (strcmp(str, "d_cut") == 0) return (void *) &d_cut;
+    if (strcmp(str, "l_max") == 0) return (void *) &l_max;
     if (strcmp(str, "vreg") == 0) return (void *) &vreg;
     if (strcmp(str, "ext") == 0) return (void *) &ext;
     if (strcmp(str, "prune") == 0) return (void *) &prune;
