@@ -381,9 +381,10 @@ class Simulation:
         numerics.step_displacement (:mod:`~fibrelammps.operations.adaptive`) is run again from its start in more sub-steps: the step
         linearised its contacts where they stood, and one that goes that far can carry a pair
         through (measured in the paper cell: a 2.4e-4 s step that moved a bead 3.2 D stretched a
-        bond past l_max in the next). A chunk in which the contact style met a bond past l_max
-        (recorded by the fix's ``stretch retry``, on every rank alike) is run again in at least
-        twice the sub-steps too. The break rule and the controller of the next chunk keep such
+        bond past l_max in the next). A chunk in which a bond went past l_max (the contact style
+        records one it meets, and the fix checks every bond at each step's end and stands still
+        after one: ``stretch retry``, reduced over the ranks) is run again in at least twice the
+        sub-steps too. The break rule and the controller of the next chunk keep such
         repeats rare.
         """
         solver = self.operation("implicit_solver")
