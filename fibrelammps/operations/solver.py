@@ -10,7 +10,8 @@ from .base import Context, Operation
 #: the fix's global vector: [1] last, [2] mean, [3] largest, [4] residual, [6] solves, [7] iterations,
 #: [8] contact Newton iterations, [9] steps that took any, [10] the largest displacement of a bead
 #: relative to the flow in one step since the last read (mm; the read starts the next interval),
-#: [11] the longest bond past l_max the contact style met since the last read (mm; 0: none)
+#: [11] the longest bond past l_max that the contact style met or the fix's end-of-step check saw since the
+#: last read (mm; 0: none)
 _LARGEST, _SOLVES, _ITERATIONS, _NEWTON, _NEWTON_STEPS, _DISPLACEMENT, _STRETCHED = 2, 5, 6, 7, 8, 9, 10
 _KEYS = ("solves", "iterations", "largest", "newton", "newton_steps")
 
@@ -40,9 +41,9 @@ class ImplicitSolverStats(Operation):
         return self._read(sim, _DISPLACEMENT)
 
     def stretched(self, sim) -> float:
-        """The longest bond past l_max that the contact style met since the last call, mm (0:
-        none; collective). Only a fix with ``stretch retry`` (the adaptive step) records them;
-        otherwise the style stops the run."""
+        """The longest bond past l_max that the contact style met, or the fix's end-of-step check
+        saw, since the last call, mm (0: none; collective). Only a fix with ``stretch retry`` (the
+        adaptive step) records them; otherwise the style stops the run."""
         return self._read(sim, _STRETCHED)
 
     def __call__(self, ctx: Context) -> None:

@@ -168,8 +168,9 @@ class FixFibreImplicit : public Fix {
         else
           error->all(FLERR, "fix fibre/implicit: precondition must be sgs or jacobi");
       } else if (strcmp(arg[iarg], "stretch") == 0) {
-        // stretch retry: a bond past l_max that the contact style meets is recorded (vector
-        // [11]) for the driver, which runs the step again in sub-steps; error: the style stops
+        // stretch retry: a bond past l_max (met by the contact style, or seen by this fix at a
+        // step's end, after which it stands still) is recorded (vector [11]) for the driver,
+        // which runs the step again in sub-steps; error: the style stops
         if (strcmp(arg[iarg + 1], "retry") == 0)
           stretch_retry = true;
         else if (strcmp(arg[iarg + 1], "error") == 0)
@@ -387,8 +388,8 @@ class FixFibreImplicit : public Fix {
     if (n == 8) return (double) newton_steps;
     double all = 0.0;
     if (n == 10) {
-      // [10]: the longest bond past l_max that the contact style met since the last read of
-      // [10] (0: none; collective, the read resets it)
+      // [10]: the longest bond past l_max that the contact style met or guard_bonds() saw
+      // since the last read of [10] (0: none; collective, the read resets it)
       double mine = jac ? jac->stretched : 0.0;
       if (jac) jac->stretched = 0.0;
       MPI_Allreduce(&mine, &all, 1, MPI_DOUBLE, MPI_MAX, world);
