@@ -217,6 +217,8 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
                 "contact_newton_tolerance": v["numerics.contact_newton_tolerance"],
                 "contact_prune": None if v["numerics.contact_prune"] == "auto" else to_model(v["numerics.contact_prune"]),
                 "breakage_start": to_model(v["breakage.start_time"]), "break_substeps": substeps,
+                "solve_error": _solve_error(v["numerics.solve_error"], v["numerics.solve_error_fraction"],
+                                            v["numerics.integrator"], D, v["contact.B"]),
                 "step_displacement": _step_displacement(v["numerics.step_displacement"], v["numerics.integrator"], D),
                 "neighbor_skin": None if v["numerics.neighbor_skin"] == "auto" else to_model(v["numerics.neighbor_skin"])},
     )
@@ -251,6 +253,17 @@ def _step_displacement(value, integrator: str, D: float) -> float | None:
     if value == "off" or (value == "auto" and integrator != "implicit"):
         return None
     return 2.0 * D / 3.0 if value == "auto" else to_model(value)
+
+
+def _solve_error(value, fraction: float, integrator: str, D: float, B: float) -> tuple[float, float] | None:
+    """The implicit solve's displacement-error stop: (fraction of the step's displacement, cap in
+    mm), or None. The rule holds |r|/zeta, which bounds the error of every bead at once. 'auto'
+    caps it at D/(5B), at most D/10: 0.4 of the contact law's decay length D/(2B), so that a
+    contact force at the worst bead is off by at most a factor e^0.4 (the errors measured on the
+    paper cell's plateau are ~15x below the bound)."""
+    if value == "off" or integrator != "implicit" or fraction <= 0.0:
+        return None
+    return float(fraction), (D / (5.0 * max(B, 2.0)) if value == "auto" else to_model(value))
 
 
 def _breakage(v: dict, l: float) -> Breakage:

@@ -1,8 +1,8 @@
 // fix fibre/implicit: the overdamped update of the bead chains as one linearised implicit
 // Euler step, so that the stiff bonds, joints and contacts do not limit the time step.
 //
-//   fix ID group fibre/implicit zeta bend K [tol T] [maxiter N] [contacts N E]
-//       [precondition sgs|jacobi] [reneighbor shear|lammps]
+//   fix ID group fibre/implicit zeta bend K [tol T] [error ETA EPS] [maxiter N] [contacts N E]
+//       [precondition sgs|jacobi] [stretch retry|error] [reneighbor shear|lammps]
 //
 // Model. Each bead moves with the flow plus its force over its drag, zeta (x' - x)/dt =
 // zeta u(x') + F(x'). Linearising F(x') = F(x) - J (x' - x) and leaving the affine part to
@@ -42,8 +42,11 @@
 // recurrence.
 // The solve starts from the last step's displacement (matched by atom ID; cold at the first
 // step of every run, so that runs continued from checkpoints are exact). Convergence:
-// |r| <= tol |b| (default 1e-6), at most maxiter iterations (default 500; not
-// converging there is an error, which names the cause). The solve and the move run in
+// |r| <= tol |b| (default 1e-6) or, with `error ETA EPS`, once the displacement's error is
+// bounded by ETA times the step's displacement and by EPS: |delta - delta*| <= |r| / zeta
+// (zeta I + dt J >= zeta I), so |r| <= zeta min(ETA |delta|, EPS) (2-norms over all beads);
+// at most maxiter iterations (default 500; not converging there is an error, which names the
+// cause). The solve and the move run in
 // final_integrate (forces complete, ghost positions consistent with them), just before fix
 // deform's affine remap at the end of the step, so that every output sees a state of the
 // scheme, x_n + delta + dt u(x_n). (Moving in initial_integrate, as fix brownian does, would
@@ -137,7 +140,8 @@ class FixFibreImplicit : public Fix {
   {
     if (narg < 6 || strcmp(arg[4], "bend") != 0)
       error->all(FLERR, "Illegal fix fibre/implicit command: fix ID all fibre/implicit zeta bend K "
-                        "[tol T] [maxiter N] [precondition sgs|jacobi] [reneighbor shear|lammps]");
+                        "[tol T] [error ETA EPS] [maxiter N] [contacts N E] [precondition sgs|jacobi] "
+                        "[stretch retry|error] [reneighbor shear|lammps]");
     zeta = utils::numeric(FLERR, arg[3], false, lmp);
     kbend = utils::numeric(FLERR, arg[5], false, lmp);
     if (zeta <= 0.0) error->all(FLERR, "fix fibre/implicit: zeta must be > 0");
@@ -147,6 +151,16 @@ class FixFibreImplicit : public Fix {
       if (strcmp(arg[iarg], "tol") == 0) {
         tol = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
         if (tol <= 0.0 || tol >= 1.0) error->all(FLERR, "fix fibre/implicit: tol must be in (0, 1)");
+      } else if (strcmp(arg[iarg], "error") == 0) {
+        // error ETA EPS: the solve also stops once its displacement error is bounded by ETA
+        // times the step's displacement and by EPS (mm): |delta - delta*| <= |r| / zeta, as
+        // zeta I + dt J >= zeta I (J positive semi-definite)
+        if (iarg + 2 >= narg) error->all(FLERR, "fix fibre/implicit: error needs ETA and EPS");
+        err_rel = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
+        err_abs = utils::numeric(FLERR, arg[iarg + 2], false, lmp);
+        if (err_rel <= 0.0 || err_rel >= 1.0) error->all(FLERR, "fix fibre/implicit: error ETA must be in (0, 1)");
+        if (err_abs <= 0.0) error->all(FLERR, "fix fibre/implicit: error EPS must be > 0");
+        iarg++;
       } else if (strcmp(arg[iarg], "maxiter") == 0) {
         maxiter = utils::inumeric(FLERR, arg[iarg + 1], false, lmp);
         if (maxiter < 1) error->all(FLERR, "fix fibre/implicit: maxiter must be >= 1");
@@ -185,7 +199,7 @@ class FixFibreImplicit : public Fix {
         else
           error->all(FLERR, "fix fibre/implicit: reneighbor must be shear or lammps");
       } else
-        error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, maxiter, contacts, precondition, "
+        error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, error, maxiter, contacts, precondition, "
                    "stretch or reneighbor", arg[iarg]);
     }
     time_integrate = 1;
@@ -455,6 +469,7 @@ class FixFibreImplicit : public Fix {
 
  private:
   double zeta = 1.0, kbend = 0.0, tol = 1.0e-6;
+  double err_rel = 0.0, err_abs = 0.0;    // error ETA EPS (ETA = 0: off)
   int maxiter = 500;
   int newton_max = 8;          // contact Newton iterations per step (0: off)
   double newton_tol = 0.2;     // their stop: force error / max(F, A) per contact
@@ -1316,13 +1331,19 @@ class FixFibreImplicit : public Fix {
       }
       if (!(pq > 0.0)) break;    // exhausted (A is positive definite on the group)
       const double alpha = rz / pq;
-      double rr = 0.0;
+      double sums[2] = {0.0, 0.0}, all[2];
       for (int i = 0; i < 3 * nlocal; i++) {
         sol[i] += alpha * p[i];
         r[i] -= alpha * q[i];
-        rr += r[i] * r[i];
+        sums[0] += r[i] * r[i];
+        sums[1] += sol[i] * sol[i];
       }
-      res = sqrt(sum_all(rr)) / bnorm;
+      MPI_Allreduce(sums, all, 2, MPI_DOUBLE, MPI_SUM, world);
+      res = sqrt(all[0]) / bnorm;
+      // the displacement's error bound |r| / zeta against ETA |delta| and EPS
+      if (err_rel > 0.0 && sqrt(all[0]) <= zeta * std::min(err_rel * sqrt(all[1]), err_abs)) {
+        break;
+      }
       if (res <= stop) break;
       precondition(r.data(), z.data(), azp);
       const double rz_new = dot_local(r.data(), z.data());

@@ -88,7 +88,8 @@ def test_implicit_step_on_two_ranks_follows_the_serial_run(tmp_path, newton, bou
     defaults), off for the plain linear step."""
     args = ["couette", "--set", "run.duration=0.02 s", "--set", "run.output_interval=0.01 s",
             "--set", "numerics.integrator=implicit", "--set", "run.timestep=1e-4 s",
-            "--set", "numerics.implicit_tolerance=1e-10", "--set", f"numerics.contact_newton={newton}",
+            "--set", "numerics.implicit_tolerance=1e-10", "--set", "numerics.solve_error=off",
+            "--set", f"numerics.contact_newton={newton}",
             "--set", "numerics.settle_time=0 s",
             "--set", f"numerics.step_displacement={'off' if newton == 0 else 'auto'}",
             "--set", "breakage.model=critical", "--set", "breakage.critical_radius=300 um"]

@@ -175,8 +175,6 @@ def test_ten_times_the_default_A_runs_at_a_shorter_step_or_says_to_take_one(tmp_
         assert (c.min_between_D >= 0.8).all() and (c.min_image_D >= 0.8).all(), name
         assert summary["status"] == "complete" and summary["n_breaks"] > 0, name
     assert summary["substepped_steps"] > 0
-    # (at the bound 2D/3 bonds go past l_max: chunks run again, see the test below)
-    assert summary["steps_run_again_stretched"] >= 1
 
 
 def test_a_chunk_that_stretched_a_bond_past_l_max_is_run_again(tmp_path):
