@@ -34,12 +34,20 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "studies" / "paper_scaled.toml"
-D_MM = 0.019
 
 
 def _launcher(ranks: int) -> list[str]:
-    mpirun = Path(sys.executable).with_name("mpirun")
-    return [str(mpirun if mpirun.exists() else "mpirun"), "-np", str(ranks)]
+    from fibrelammps.sweep_exec import default_mpi_launcher
+
+    return [default_mpi_launcher(), "-np", str(ranks)]
+
+
+def _diameter_mm() -> float:
+    """The study's fibre diameter, mm (the rules' caps are given as multiples of it)."""
+    from fibrelammps.config import resolve
+    from fibrelammps.units import to_model
+
+    return to_model(resolve(file=STUDY).values["fibres.diameter"])
 
 
 def _cli() -> str:
@@ -113,11 +121,9 @@ def resume(work: Path, state: Path, name: str, sets: dict, ranks: int) -> dict:
 
 def last_frame(run: Path) -> np.ndarray:
     """Unwrapped bead positions (mm) of the dump's last frame, by atom ID."""
-    text = (run / "traj.lammpsdump").read_text()
-    lines = text[text.rfind("ITEM: TIMESTEP"):].splitlines()
-    n = int(lines[3])
-    a = np.array([row.split() for row in lines[9:9 + n]], dtype=float)
-    return a[np.argsort(a[:, 0])][:, 3:6]
+    from fibrelammps.analysis.dump import read_dump
+
+    return read_dump(run / "traj.lammpsdump").positions()[-1]
 
 
 def main(argv=None):
@@ -138,10 +144,11 @@ def main(argv=None):
     state = args.state.resolve() if args.state else make_state(work, args.seed, args.t0, args.dt, args.ranks)
 
     variants = {"off": {"numerics.solve_error": "off"}}
+    D = _diameter_mm()
     for rule in args.rules:
         f, cap = rule.split(":")
         variants[f"{f} / {cap} D"] = {"numerics.solve_error_fraction": f,
-                                      "numerics.solve_error": f"{float(cap) * D_MM * 1e3:.6g} um"}
+                                      "numerics.solve_error": f"{float(cap) * D * 1e3:.6g} um"}
     t_end = args.t0 + args.window
     speed = {name: [] for name in variants}
     for rnd in range(args.repeats):

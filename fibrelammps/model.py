@@ -261,7 +261,7 @@ def _solve_error(value, fraction: float, integrator: str, D: float, B: float) ->
     caps it at D/(5B), at most D/10: 0.4 of the contact law's decay length D/(2B), so that a
     contact force at the worst bead is off by at most a factor e^0.4 (the errors measured on the
     paper cell's plateau are ~15x below the bound)."""
-    if value == "off" or integrator != "implicit" or fraction <= 0.0:
+    if value == "off" or integrator != "implicit":
         return None
     return float(fraction), (D / (5.0 * max(B, 2.0)) if value == "auto" else to_model(value))
 
