@@ -404,11 +404,14 @@ class Simulation:
             if solver is None:
                 return None
             d = solver.displacement(self)
-            stretched = solver.stretched(self)  # (only with the adaptive step: the fix's stretch retry)
-            if stretched > 0.0:
-                if snap is None or not step.retry(d, stretched=True):
-                    raise diagnose(f"a bond stretched to {stretched:.4g} mm, past l_max, in {step.substeps} "
-                                   f"sub-steps per step", stop, self.model, self.cfg, self.contact_dt_limit())
+            # (only with the adaptive step: the fix's stretch retry)
+            stretched, overlap = solver.stretched(self), solver.overlap(self)
+            if stretched > 0.0 or overlap > 0.0:
+                if snap is None or not step.retry(d, stretched=stretched > 0.0, overlap=overlap > 0.0):
+                    what = (f"a bond stretched to {stretched:.4g} mm, past l_max" if stretched > 0.0 else
+                            f"a step carried a contact pair {overlap:.2f} D into its partner (past D/2)")
+                    raise diagnose(f"{what}, in {step.substeps} sub-steps per step", stop, self.model, self.cfg,
+                                   self.contact_dt_limit())
             elif snap is None or not step.retry(d):
                 return d
             self._restore_chunk_start(snap, ph)

@@ -40,15 +40,18 @@ class AdaptiveStep(Operation):
         self.substepped = [0, 0]  # steps run in sub-steps, and their sub-steps
         self.run_again = 0  # chunks run again in more sub-steps
         self.run_again_stretched = 0  # of those, for a bond past l_max
+        self.run_again_overlap = 0  # for a contact pair carried past D/2 into its partner
 
-    def retry(self, d: float, stretched: bool = False) -> bool:
-        """Whether a chunk that moved a bead by ``d`` (mm) in one (sub-)step, or in which a bond
-        went past l_max (``stretched``), is run again; if so, with more sub-steps (at least
-        twice as many)."""
-        if self.bound is None or self.substeps >= MAX_SUBSTEPS or (d <= REJECT * self.bound and not stretched):
+    def retry(self, d: float, stretched: bool = False, overlap: bool = False) -> bool:
+        """Whether a chunk that moved a bead by ``d`` (mm) in one (sub-)step, in which a bond
+        went past l_max (``stretched``), or in which a step carried a contact pair past D/2 into
+        its partner (``overlap``), is run again; if so, with more sub-steps (at least twice as
+        many)."""
+        if self.bound is None or self.substeps >= MAX_SUBSTEPS or (d <= REJECT * self.bound and not (stretched or overlap)):
             return False
         self.run_again += 1
         self.run_again_stretched += int(stretched)
+        self.run_again_overlap += int(overlap and not stretched)
         self.substeps = min(MAX_SUBSTEPS, max(2 * self.substeps, math.ceil(self.substeps * d / self.bound - 1e-9)))
         return True
 
@@ -71,14 +74,16 @@ class AdaptiveStep(Operation):
 
     def state(self) -> dict:
         return {"substeps": self.substeps, "substepped": list(self.substepped), "run_again": self.run_again,
-                "run_again_stretched": self.run_again_stretched}
+                "run_again_stretched": self.run_again_stretched, "run_again_overlap": self.run_again_overlap}
 
     def restore(self, state: dict) -> None:
         self.substeps = int(state["substeps"])
         self.substepped = [int(v) for v in state["substepped"]]
         self.run_again = int(state["run_again"])
         self.run_again_stretched = int(state.get("run_again_stretched", 0))  # (older checkpoints lack it)
+        self.run_again_overlap = int(state.get("run_again_overlap", 0))
 
     def summary(self) -> dict:
         return {"substepped_steps": self.substepped[0], "substeps_run": self.substepped[1],
-                "steps_run_again": self.run_again, "steps_run_again_stretched": self.run_again_stretched}
+                "steps_run_again": self.run_again, "steps_run_again_stretched": self.run_again_stretched,
+                "steps_run_again_overlap": self.run_again_overlap}

@@ -11,8 +11,9 @@ from .base import Context, Operation
 #: [8] contact Newton iterations, [9] steps that took any, [10] the largest displacement of a bead
 #: relative to the flow in one step since the last read (mm; the read starts the next interval),
 #: [11] the longest bond past l_max that the contact style met or the fix's end-of-step check saw since the
-#: last read (mm; 0: none)
-_LARGEST, _SOLVES, _ITERATIONS, _NEWTON, _NEWTON_STEPS, _DISPLACEMENT, _STRETCHED = 2, 5, 6, 7, 8, 9, 10
+#: last read (mm; 0: none), [12] the deepest overlap 1 - d/D past D/2 that a step carried a contact pair
+#: into, seen by the fix's end-of-step check since the last read (0: none)
+_LARGEST, _SOLVES, _ITERATIONS, _NEWTON, _NEWTON_STEPS, _DISPLACEMENT, _STRETCHED, _OVERLAP = 2, 5, 6, 7, 8, 9, 10, 11
 _KEYS = ("solves", "iterations", "largest", "newton", "newton_steps")
 
 
@@ -45,6 +46,11 @@ class ImplicitSolverStats(Operation):
         saw, since the last call, mm (0: none; collective). Only a fix with ``stretch retry`` (the
         adaptive step) records them; otherwise the style stops the run."""
         return self._read(sim, _STRETCHED)
+
+    def overlap(self, sim) -> float:
+        """The deepest overlap 1 - d/D past D/2 that a step carried a contact pair into since the
+        last call (0: none; collective; recorded with ``stretch retry``, as :meth:`stretched`)."""
+        return self._read(sim, _OVERLAP)
 
     def __call__(self, ctx: Context) -> None:
         sim = ctx.sim

@@ -15,6 +15,8 @@ struct FibreContactLink {
   double n[3];    // unit normal
   double k;       // normal stiffness -dF_N/dd
   double del[3];  // closest-point separation X_i - X_j (for the affine flow term)
+  double wr[4];   // the pieces along their segments a[0] -> a[1] and a[2] -> a[3]: w from
+                  // wr[0] to wr[0] + wr[1], and from wr[2] to wr[2] + wr[3] (span 0: a sphere)
 };
 
 // The normal force law of the links, F(d) = A [exp(-B (2d/D - 2)) - ex_cut] for d < d_cut and
@@ -29,6 +31,9 @@ struct FibreContactJacobian {
   // stopping on the one rank that met it.
   int tolerate_stretch = 0;
   double stretched = 0.0;
+  // The deepest overlap 1 - d/D past D/2 that a step carried a contact pair into (the fix's
+  // end-of-step check, with tolerate_stretch; 0: none; the fix reads, reduces and resets it).
+  double overlap = 0.0;
   std::vector<FibreContactLink> links;
   double A = 0.0, B = 1.0, D = 1.0, d_cut = 0.0, ex_cut = 0.0, reach = 0.0;
 

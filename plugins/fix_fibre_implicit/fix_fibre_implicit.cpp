@@ -99,6 +99,7 @@
 #include <vector>
 
 #include "../common/fibre_affine.h"
+#include "../common/fibre_geometry.h"
 #include "../common/fibre_jacobian.h"
 #include "../common/fibre_plugin.h"
 
@@ -204,7 +205,7 @@ class FixFibreImplicit : public Fix {
     }
     time_integrate = 1;
     vector_flag = 1;
-    size_vector = 11;
+    size_vector = 12;
     if (shear_check) {
       force_reneighbor = 1;
       next_reneighbor = -1;
@@ -294,6 +295,7 @@ class FixFibreImplicit : public Fix {
     // e.g. bond lengths across rank or periodic boundaries, is then a state of the scheme
     comm->forward_comm();
     if (stretch_retry && jac && bond_limit > 0.0 && !halted) guard_bonds();
+    if (stretch_retry && jac && !halted) guard_contacts();
     if (!shear_check) return;
     const int nlocal = atom->nlocal;
     double **x = atom->x;
@@ -389,6 +391,40 @@ class FixFibreImplicit : public Fix {
     }
   }
 
+  // stretch retry: a step that carried a contact pair deeper than half a diameter into its
+  // partner (d < D/2 at the step's end, and closer than at its start) is recorded for the
+  // driver and the fix halts, as for a bond past l_max. The step's linearisation holds each
+  // pair's closest points and normal; where they jump (a short fragment turning on a pair, a
+  // seesaw of nearly parallel pieces) the pair can pass through within one step, with the
+  // exponential law's force at d ~ 0 (A e^(2B)) to follow. The pieces are those the step
+  // linearised (the links), at the positions of the step's end (ghosts forwarded above).
+  void guard_contacts()
+  {
+    double **x = atom->x;
+    const double D = jac->D, small = 1.0e-24 * bond_limit * bond_limit;
+    double worst = 0.0;
+    for (const FibreContactLink &lk : jac->links) {
+      double p[2][3], u[2][3];
+      for (int side = 0; side < 2; side++) {
+        const int lo = lk.a[2 * side], hi = lk.a[2 * side + 1];
+        const double w0 = lk.wr[2 * side], span = lk.wr[2 * side + 1];
+        for (int k = 0; k < 3; k++) {
+          const double e = hi >= 0 ? x[hi][k] - x[lo][k] : 0.0;
+          p[side][k] = x[lo][k] + w0 * e;
+          u[side][k] = span * e;
+        }
+      }
+      const double d = fibre_piece_distance(p[0], u[0], p[1], u[1], small);
+      if (d < 0.5 * D && d * d < dot3(lk.del, lk.del)) worst = std::max(worst, 1.0 - d / D);
+    }
+    double all = 0.0;
+    MPI_Allreduce(&worst, &all, 1, MPI_DOUBLE, MPI_MAX, world);
+    if (all > 0.0) {
+      halted = true;
+      jac->overlap = std::max(jac->overlap, all);
+    }
+  }
+
   double compute_vector(int n) override
   {
     if (n == 0) return last_iter;
@@ -406,6 +442,14 @@ class FixFibreImplicit : public Fix {
       // since the last read of [10] (0: none; collective, the read resets it)
       double mine = jac ? jac->stretched : 0.0;
       if (jac) jac->stretched = 0.0;
+      MPI_Allreduce(&mine, &all, 1, MPI_DOUBLE, MPI_MAX, world);
+      return all;
+    }
+    if (n == 11) {
+      // [11]: the deepest overlap 1 - d/D past D/2 that guard_contacts() saw since the last
+      // read of [11] (0: none; collective, the read resets it)
+      double mine = jac ? jac->overlap : 0.0;
+      if (jac) jac->overlap = 0.0;
       MPI_Allreduce(&mine, &all, 1, MPI_DOUBLE, MPI_MAX, world);
       return all;
     }
@@ -1044,7 +1088,10 @@ class FixFibreImplicit : public Fix {
         }
         double s = Lr[0];
         for (int k = lo; k < r; k++) s -= Lr[r - k] * Lr[r - k];
-        if (!(s > 0.0)) s = zeta;    // not reached for a PSD J; keeps the preconditioner SPD
+        // every pivot of zeta I + dt J (J PSD) is at least its smallest eigenvalue, zeta: one
+        // below is round-off or a band that holds part of a term, and a tiny pivot would
+        // amplify the preconditioned residual by 1/sqrt(s) (a stalled CG); zeta keeps P SPD
+        if (!(s >= zeta)) s = zeta;
         Lr[0] = 1.0 / sqrt(s);
       }
     }
@@ -1070,10 +1117,32 @@ class FixFibreImplicit : public Fix {
           pos[m] = o >= 0 ? chain_pos[o] : -1;
           ch[m] = pos[m] >= 0 ? chain_of[pos[m]] : -1;
         }
+        // The contact is the rank-1 term k (g g^T) x (n n^T) on its four slots; the band keeps
+        // a principal block of it, or none: its slots in one chain go into clusters of
+        // positions at most two apart (sorted, greedily), and only couplings within a cluster
+        // enter. Keeping some of a term's couplings and not others (a fibre touching itself
+        // three beads apart, or its own periodic image: positions p, p+1, p+3, p+4) makes the
+        // band indefinite, and its Cholesky factor then amplifies by up to 1e20 (found: a CG
+        // that stalled at a relative residual of 0.2 in a breaking cell of 0.5 mm fibres).
+        int cluster[4];
+        for (int m = 0; m < 4; m++) cluster[m] = -1 - m;    // alone
+        for (int m = 0; m < 4; m++) {
+          if (ch[m] < 0 || lk.a[m] < 0 || cluster[m] >= 0) continue;
+          // the slots of this chain by position, then runs whose span is at most 2
+          int idx[4], ni = 0;
+          for (int n = m; n < 4; n++)
+            if (lk.a[n] >= 0 && ch[n] == ch[m]) idx[ni++] = n;
+          std::sort(idx, idx + ni, [&](int x, int y) { return pos[x] < pos[y]; });
+          int start = 0;
+          for (int q = 0; q < ni; q++) {
+            if (pos[idx[q]] - pos[idx[start]] > 2) start = q;
+            cluster[idx[q]] = 4 * m + start;
+          }
+        }
         for (int m = 0; m < 4; m++)
           for (int n = m + 1; n < 4; n++) {
             if (lk.a[m] < 0 || lk.a[n] < 0) continue;
-            const bool band_pair = ch[m] >= 0 && ch[m] == ch[n] && pos[m] != pos[n] && std::abs(pos[m] - pos[n]) <= 2;
+            const bool band_pair = ch[m] >= 0 && cluster[m] == cluster[n] && pos[m] != pos[n];
             // between two chains of this rank: the sweep's records (sgs) or the iteration's
             // (jacobi); else, within a chain beyond its band: applied in chain order; with an atom
             // outside the group: nothing (its displacement is zero, its row unused); with another

@@ -78,6 +78,7 @@
 #include <vector>
 
 #include "../common/fibre_affine.h"
+#include "../common/fibre_geometry.h"
 #include "../common/fibre_jacobian.h"
 #include "../common/fibre_plugin.h"
 
@@ -90,54 +91,10 @@ inline double dot3(const double *a, const double *b)
   return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 }
 
-inline double clamp01(double s)
-{
-  return s < 0.0 ? 0.0 : (s > 1.0 ? 1.0 : s);
-}
-
-// Closest points of P(s) = p0 + s u and Q(t) = q0 + t v with s, t in [0, 1].
-// A degenerate piece (|u|^2 <= small) is a point. Parallel pieces (sin^2 of the angle below
-// par_eps) have a line of closest pairs: take the middle of the overlap of their projections
-// (or the nearest ends when they do not overlap), so that the force acts at the centre of
-// the touching stretch rather than at an arbitrary end.
 inline void closest_params(const double *p0, const double *u, const double *q0, const double *v,
                            double small, double &s, double &t)
 {
-  const double par_eps = 1.0e-10;
-  double r[3] = {p0[0] - q0[0], p0[1] - q0[1], p0[2] - q0[2]};
-  double a = dot3(u, u), b = dot3(u, v), c = dot3(v, v);
-  double dd = dot3(u, r), e = dot3(v, r);
-
-  if (a <= small) {
-    s = 0.0;
-    t = (c <= small) ? 0.0 : clamp01(e / c);
-    return;
-  }
-  if (c <= small) {
-    t = 0.0;
-    s = clamp01(-dd / a);
-    return;
-  }
-  double det = a * c - b * b;
-  if (det > par_eps * a * c) {
-    s = clamp01((b * e - c * dd) / det);
-  } else {
-    double s0 = -dd / a, s1 = (b - dd) / a;    // where q0 and q0+v project onto P
-    double smin = s0 < s1 ? s0 : s1, smax = s0 < s1 ? s1 : s0;
-    double lo = smin > 0.0 ? smin : 0.0, hi = smax < 1.0 ? smax : 1.0;
-    if (lo <= hi)
-      s = 0.5 * (lo + hi);
-    else
-      s = (smin > 1.0) ? 1.0 : 0.0;
-  }
-  t = (b * s + e) / c;
-  if (t < 0.0) {
-    t = 0.0;
-    s = clamp01(-dd / a);
-  } else if (t > 1.0) {
-    t = 1.0;
-    s = clamp01((b - dd) / a);
-  }
+  fibre_closest_params(p0, u, q0, v, small, s, t);
 }
 
 // what an atom owns: nothing, a sphere (no bonds), a whole segment, the lower or upper half
@@ -500,6 +457,10 @@ class PairFibreContact : public Pair {
             lk.n[k] = n[k];
             lk.del[k] = del[k];
           }
+          lk.wr[0] = segi ? pi.wlo : 0.0;
+          lk.wr[1] = segi ? pi.span : 0.0;
+          lk.wr[2] = segj ? pj.wlo : 0.0;
+          lk.wr[3] = segj ? pj.span : 0.0;
           lk.k = k_pref * ex;
           jac.links.push_back(lk);
         }
@@ -901,12 +862,15 @@ class PairFibreContact : public Pair {
       const double g = v < a ? a - v : (v > b ? v - b : 0.0);
       return g * g;
     };
-    // the cells along d that meet [v - r, v + r]
+    // the cells along d that meet [v - r, v + r], clamped before the conversion to int: a
+    // cell list whose extent along d is round-off (pieces side by side in a plane) has a
+    // cell_inv so large that r * cell_inv overflows an int (and then no cell was visited)
     auto range = [&](int d, double v, double r, int &k0, int &k1) {
-      k0 = (int) std::floor((v - r - cell_lo[d]) * cell_inv[d]);
-      k1 = (int) std::floor((v + r - cell_lo[d]) * cell_inv[d]);
-      if (k0 < 0) k0 = 0;
-      if (k1 >= cell_nb[d]) k1 = cell_nb[d] - 1;
+      const double top = cell_nb[d] - 1;
+      const double f0 = std::floor((v - r - cell_lo[d]) * cell_inv[d]);
+      const double f1 = std::floor((v + r - cell_lo[d]) * cell_inv[d]);
+      k0 = f0 < 0.0 ? 0 : (f0 > top ? (int) top + 1 : (int) f0);
+      k1 = f1 > top ? (int) top : (f1 < 0.0 ? -1 : (int) f1);
     };
     int z0, z1;
     range(2, c[2], rs, z0, z1);

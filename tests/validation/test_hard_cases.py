@@ -105,6 +105,38 @@ def test_cells_of_one_and_two_segment_fragments(tmp_path, length, count):
     assert summary["status"] == "complete"
 
 
+
+@pytest.mark.parametrize("push", [2.5e4, 5.0e4])
+def test_a_two_bead_fragment_pushed_onto_another_never_passes_through(tmp_path, push):
+    """Two two-bead fragments side by side in one plane (the upper tilted: its far end 1.6 D
+    above the lower's centre line, its near end 1.2 D), the upper's far bead pushed down at
+    5-10 % of A, no flow, at 2.4e-4 s. The pieces come within the contact range and the upper
+    one turns and slides off: never closer than 0.9 D, the contact carrying it at every output.
+
+    Two failures this case found in the paper cell's fragments (a run stopped at 0.18 s and
+    another at 0.22 s with a bond 1.1 mm long): (i) the contact style's cell list lost every pair
+    once the pieces' centres spread over a round-off width along one axis (here: all at x = 0.6
+    mm; the cell index overflowed an int), and the fragments went through each other (distance
+    4e-16 D at 5 % of A); (ii) within one step the linearised contact holds the closest points
+    where they stood, so a piece that turns on its partner can go past D/2 into it, where the law
+    pushes with up to A e^(2B) = 27 N. The fix's end-of-step check now finds such a step and the
+    adaptive step runs it again in sub-steps (at 10 % of A it does: counted in summary.json)."""
+    lo = np.array([[0.55, 0.6, 0.6], [0.65, 0.6, 0.6]])
+    up = np.array([[0.55, 0.6 + 1.2 * D, 0.6], [0.65, 0.6 + 1.6 * D, 0.6]])
+    topo = Topology.from_chains([up, lo], np.array([1.2, 1.2, 1.2]), 1e-7)
+    dt = 2.4e-4
+    cfg = make_cfg("couette", fibres__length="0.2 mm", flow__shear_rate="0 1/s", contact__A="500 mN",
+                   run__timestep=f"{dt!r} s", run__duration=f"{10 * dt!r} s", run__output_interval=f"{dt!r} s",
+                   **IMPLICIT)
+    sim, out, summary = run_sim(cfg, tmp_path / "dumbbells", topology=topo,
+                                extra_commands=["group upfar id 2", f"fix push upfar addforce 0.0 {-push!r} 0.0"])
+    c = pd.read_csv(out / "contacts.csv")
+    assert summary["status"] == "complete"
+    assert (c.min_between_D >= 0.9).all(), c.min_between_D.tolist()
+    assert (c.n_contacts.iloc[:4] > 0).all(), c.n_contacts.tolist()  # in contact while it slides off
+    if push > 4e4:
+        assert summary["steps_run_again_overlap"] >= 1
+
 def test_a_fibre_spanning_five_box_heights_meets_its_images(tmp_path):
     """A 2.5 mm fibre in the shear plane at 26 deg to the gradient, in a cell 0.45 mm high: it spans
     five heights, its periodic images are parallel lines 0.2 mm away, and the shear (Lees-Edwards)
