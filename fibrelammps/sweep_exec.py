@@ -139,8 +139,11 @@ def default_jobs(executor: str, ranks: int) -> int:
 def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str = "local", jobs: int | None = None,
             ranks: int = 1, time_limit: str = "24 h", partition: str | None = None, account: str | None = None,
             mem_gb: float | None = None, launcher: str | None = None, collect_only: bool = False,
-            dry_run: bool = False, sets: dict | None = None, say=print) -> int:
+            dry_run: bool = False, sets: dict | None = None, replicates: int | None = None, say=print) -> int:
     """``fibrelammps sweep``: run the points that are not complete, then write the tidy table.
+
+    ``replicates``: run only the first N replicates of every point (the others stay pending and
+    do not count as failed); None runs all that the sweep file lists.
 
     Returns the exit status: 0 when every point is complete (or, with Slurm, submitted), 1 when
     some point failed.
@@ -154,6 +157,8 @@ def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str
         raise ConfigError(f"--jobs: expected a positive number of points side by side, got {jobs}")
     if ranks < 1:
         raise ConfigError(f"--ranks: expected a positive number of MPI ranks per point, got {ranks}")
+    if replicates is not None and replicates < 1:
+        raise ConfigError(f"--replicates: expected a positive number of replicates to run, got {replicates}")
     if executor not in ("local", "slurm"):
         raise ConfigError(f"--executor: expected 'local' or 'slurm', got {executor!r}")
     tq = _parse_quantity("--time", Field("quantity", "24 h", "", dim="s", positive=True), time_limit)
@@ -163,10 +168,14 @@ def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str
     root = root.absolute()
     sw.assign_run_dirs(sweep, root)
     root.mkdir(parents=True, exist_ok=True)
-    todo = [p for p in sweep.points if sw.status(p.run_dir) != "complete"]
+    # the first replicate of every point before the second: a sweep stopped early (a session's
+    # end, a wall-time limit) then holds every point once (sorted is stable: the file's order within)
+    wanted = [p for p in sweep.points if replicates is None or p.replicate < replicates]
+    todo = sorted((p for p in wanted if sw.status(p.run_dir) != "complete"), key=lambda p: p.replicate)
     n_labels = len({p.label for p in sweep.points})
     say(f"sweep {sweep.path.name}: {n_labels} points x {sweep.replicates} replicates = {len(sweep.points)} runs in "
-        f"{root}; {len(sweep.points) - len(todo)} complete, {len(todo)} to run")
+        f"{root}; {sum(sw.status(p.run_dir) == 'complete' for p in sweep.points)} complete, {len(todo)} to run"
+        + (f" (replicates 0-{replicates - 1} only)" if replicates is not None and replicates < sweep.replicates else ""))
     extra = {}
     if todo and not collect_only:
         configs = sw.write_configs(sweep, root)
@@ -212,7 +221,7 @@ def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str
     states = [sw.status(p.run_dir) for p in sweep.points]
     n_done = states.count("complete")
     say(f"table: {root / 'sweep.csv'} and sweep.parquet ({len(table)} rows, {n_done} of {len(states)} runs complete)")
-    bad = [(p, s) for p, s in zip(sweep.points, states) if s != "complete"]
+    bad = [(p, s) for p, s in zip(sweep.points, states) if s != "complete" and (replicates is None or p.replicate < replicates)]
     for p, s in bad[:10]:
         say(f"  {p.label} replicate {p.replicate}: {s} (log: {root / 'logs' / (p.name + '.log')})")
     return 0 if not bad or collect_only else 1

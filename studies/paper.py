@@ -7,9 +7,11 @@ paper's own shear cell (1000 fibres of 2.5 mm; A read in mN, README "The A scale
 Each study is a sweep file in ``studies/sweeps/`` (Table 2 is ``table2.toml``) over
 ``studies/paper_scaled.toml``, run by ``fibrelammps sweep`` into ``runs/paper/work/<study>/``
 (one hash-named run directory per point, ``sweep.json`` mapping the point labels to them);
-``--set`` shrinks every point (a test's small cell), ``--executor slurm`` and the other sweep
-options pass through. ``report`` reads only the run directories' ``lengths.csv``,
-``breaks.csv`` and ``summary.json``.
+``--set`` shrinks every point (a test's small cell; ``report`` needs the same ``--set`` to find
+them), ``--replicates N`` runs only the first N packing seeds, ``--executor slurm`` and the
+other sweep options pass through. ``report`` reads the run directories' ``lengths.csv``,
+``breaks.csv``, ``contacts.csv`` and ``summary.json``, and derives ``orientation.csv`` from a
+run's dump the first time (the dump is not committed; the small tables are).
 """
 
 from __future__ import annotations
@@ -48,14 +50,22 @@ def _points(path: Path) -> dict[str, dict]:
 STUDIES: dict[str, dict[str, dict]] = {name: _points(f) for name, f in STUDY_FILES.items()}
 
 
-def run_dirs(work: Path = WORK) -> dict[str, Path]:
-    """Point label -> its run directory, from each study's sweep.json (studies not run are absent)."""
-    out = {}
-    for name in STUDY_FILES:
-        manifest = work / name / "sweep.json"
-        if manifest.exists():
-            for p in json.loads(manifest.read_text())["points"]:
-                out.setdefault(p["label"], work / name / p["run_dir"])
+def run_dirs(work: Path = WORK, sets: dict | None = None) -> dict[str, list[Path]]:
+    """Point label -> the run directories of its replicates (replicate 0 first), where the
+    studies' sweep files put them under ``work/<study>/`` (whether run yet or not; the report
+    keeps the complete ones). ``sets``: the overrides the runs were made with (``run --set``)."""
+    from fibrelammps.config import ConfigError
+    from fibrelammps.sweep import assign_run_dirs, load
+
+    out: dict[str, list[Path]] = {}
+    for name, f in STUDY_FILES.items():
+        try:
+            sweep = load(f, sets)
+        except ConfigError:  # a --set that this study's file sets per point: it cannot have run with it
+            continue
+        assign_run_dirs(sweep, work / name)
+        for p in sorted(sweep.points, key=lambda q: q.replicate):
+            out.setdefault(p.label, []).append(p.run_dir)
     return out
 
 
@@ -72,7 +82,7 @@ def cmd_run(args) -> int:
     try:
         for n in names:
             failed += execute(STUDY_FILES[n], out=args.work / n, executor=args.executor, jobs=args.jobs,
-                              ranks=args.ranks, sets=parse_set(args.set))
+                              ranks=args.ranks, sets=parse_set(args.set), replicates=args.replicates)
     except ConfigError as exc:
         print(f"paper.py: error: {exc}", file=sys.stderr)
         return 2
@@ -90,18 +100,29 @@ def main(argv=None) -> int:
     r.add_argument("--ranks", type=int, default=1, help="MPI ranks per point")
     r.add_argument("--executor", default="local", help="'local' or 'slurm' (fibrelammps sweep --executor)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override at every point")
+    r.add_argument("--replicates", type=int, default=None, metavar="N",
+                   help="run only the first N packing seeds of each point (default: all the sweep file lists)")
     r.set_defaults(func=cmd_run)
     rep = sub.add_parser("report", help="tables and plots from the run directories")
-    rep.set_defaults(func=lambda a: _report(a.work, a.out))
+    rep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="the overrides the runs were made with (run --set), to find their directories")
+    rep.set_defaults(func=_report)
     args = p.parse_args(argv)
     return args.func(args)
 
 
-def _report(work: Path, out: Path) -> int:
+def _report(args) -> int:
+    from fibrelammps.config import ConfigError, parse_set
+
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from paper_report import report
 
-    return report(STUDIES, run_dirs(work), out)
+    try:
+        dirs = run_dirs(args.work, parse_set(args.set))
+    except ConfigError as exc:
+        print(f"paper.py: error: {exc}", file=sys.stderr)
+        return 2
+    return report(STUDIES, dirs, args.out)
 
 
 if __name__ == "__main__":

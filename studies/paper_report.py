@@ -1,9 +1,15 @@
-"""Tables and plots of the paper study (see ``paper.py``): reads the run directories only."""
+"""Tables and plots of the paper study (see ``paper.py``): reads the run directories only.
+
+Every point may have several replicates (packing seeds; the points of one replicate share their
+packing). Curves are drawn as the seed mean with a min-max band, numbers are given as the mean
+with its 95 % t interval, and each of the paper's trends is judged on the difference between
+two points paired by packing (``paper_stats``). Incomplete points and replicates are left out
+and listed; a partial grid gives the trends that its points can show.
+"""
 
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import sys
 from pathlib import Path
@@ -12,10 +18,17 @@ import numpy as np
 import pandas as pd
 
 from fibrelammps.analysis import read_lengths
+from fibrelammps.config import tomllib
 from fibrelammps.physics.breakage import broken_fraction
+from fibrelammps.rundir import write_atomic
+
+from paper_stats import CONFIDENCE, Estimate, band, estimate, paired, step_value, verdict
+
+RCS, AS = (200, 250, 300), (250, 500, 750)
 
 
-def load_point(d: Path | None) -> dict | None:
+# ---------------------------------------------------------------------------------------- loading
+def load_point(d: Path | None, replicate: int = 0) -> dict | None:
     """The outputs of a complete run directory ``d``; None if it is absent or incomplete."""
     if d is None or not (d / "summary.json").exists():
         return None
@@ -24,35 +37,83 @@ def load_point(d: Path | None) -> dict | None:
         return None
     lengths = read_lengths(d)
     breaks = pd.read_csv(d / "breaks.csv") if (d / "breaks.csv").exists() else pd.DataFrame(columns=["time_s", "radius_um"])
-    return {"summary": summary, "lengths": lengths, "breaks": breaks}
+    contacts = pd.read_csv(d / "contacts.csv") if (d / "contacts.csv").exists() else None
+    cfg = tomllib.loads((d / "config.toml").read_text()) if (d / "config.toml").exists() else {}  # what the run read
+    return {"dir": d, "replicate": replicate, "summary": summary, "lengths": lengths, "breaks": breaks,
+            "contacts": contacts, "config": cfg, "seed": cfg.get("run", {}).get("seed")}
 
 
+def load_replicates(dirs: list[Path] | Path | None) -> list[dict]:
+    """The complete replicates among a point's run directories (replicate index = list position)."""
+    if dirs is None:
+        return []
+    if isinstance(dirs, Path):
+        dirs = [dirs]
+    return [p for r, d in enumerate(dirs) if (p := load_point(d, r)) is not None]
+
+
+def orientation(rep: dict) -> pd.DataFrame | None:
+    """The run's per-segment orientation tensor over time (``orientation.csv``, columns
+    ``time_s, a_xx ... a_yz``), derived from its dump the first time and kept beside it, as the
+    dump itself is not committed."""
+    d = rep["dir"]
+    f = d / "orientation.csv"
+    if f.exists():
+        return pd.read_csv(f)
+    if not (d / "traj.lammpsdump").exists():
+        return None
+    from fibrelammps.analysis import OrientationTensor
+
+    tab = OrientationTensor.from_run(d).run().table().rename(columns={"time [s]": "time_s"})
+    write_atomic(f, tab.to_csv(index=False, float_format="%.6g"))
+    return tab
+
+
+def contacts_per_fibre(rep: dict) -> pd.DataFrame | None:
+    """Contacts (segment pairs within the contact force's range) per initial fibre, over time:
+    each pair is counted for both of its fibres."""
+    c = rep["contacts"]
+    if c is None or "n_contacts" not in c:
+        return None
+    n0 = float(rep["summary"].get("n_fibres_initial") or rep["lengths"]["n_fibres"].iloc[0])
+    return pd.DataFrame({"time_s": c["time_s"], "contacts_per_fibre": 2.0 * c["n_contacts"] / n0})
+
+
+# ------------------------------------------------------------------------------------- per run
+def at(lengths: pd.DataFrame, t: float, col: str) -> float:
+    """Value of ``col`` at the last record at or before ``t`` (lengths are piecewise constant)."""
+    return float(step_value(lengths["time_s"].to_numpy(float), lengths[col].to_numpy(float), t))
+
+
+def breaks_before(p: dict, t: float) -> int:
+    return int((p["breaks"]["time_s"] <= t + 1e-9).sum())
+
+
+def by_rep(reps: list[dict], fn) -> dict[int, float]:
+    """{replicate: fn(replicate's outputs)}."""
+    return {p["replicate"]: float(fn(p)) for p in reps}
+
+
+def est(reps: list[dict], fn) -> Estimate:
+    return estimate(list(by_rep(reps, fn).values()))
+
+
+def end_time(reps: list[dict]) -> float:
+    return min(float(p["lengths"]["time_s"].iloc[-1]) for p in reps)
+
+
+# ------------------------------------------------------------------------------------ output
 def md_table(df: pd.DataFrame, digits: int = 3) -> str:
     """A GitHub markdown table (no tabulate dependency)."""
     def cell(v):
         if isinstance(v, (float, np.floating)):
+            if not np.isfinite(v):
+                return "-"
             return f"{v:.{digits}f}" if 1e-2 <= abs(v) < 1e4 or v == 0 else f"{v:.3g}"
         return str(v)
     lines = ["| " + " | ".join(map(str, df.columns)) + " |", "|" + "---|" * len(df.columns)]
     lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in df.itertuples(index=False)]
     return "\n".join(lines)
-
-
-def verdict(seq: list) -> str:
-    """Is the sequence non-increasing with a net drop (the paper's trend)? 'tie' when flat."""
-    if max(seq) - min(seq) < 1e-12:
-        return "no difference (tie)"
-    return "yes" if all(a >= b for a, b in zip(seq, seq[1:])) and seq[0] > seq[-1] else "NO"
-
-
-def at(lengths: pd.DataFrame, t: float, col: str) -> float:
-    """Value of ``col`` at the last record at or before ``t`` (lengths are piecewise constant)."""
-    rows = lengths[lengths["time_s"] <= t + 1e-9]
-    return float(rows[col].iloc[-1])
-
-
-def breaks_before(p: dict, t: float) -> int:
-    return int((p["breaks"]["time_s"] <= t + 1e-9).sum())
 
 
 def _plt():
@@ -67,26 +128,24 @@ def _plt():
     return plt
 
 
-def _curve(ax, p, col, **kw):
-    ln = p["lengths"]
-    ax.step(ln["time_s"], ln[col], where="post", **kw)
+def _band(ax, reps: list[dict], col: str, table=lambda p: p["lengths"], **kw):
+    """Seed mean as a step curve, the seeds' min-max as a shaded band (none for one seed)."""
+    frames = [f for f in (table(p) for p in reps) if f is not None]
+    if not frames:
+        return
+    t, mean, lo, hi = band(frames, col)
+    n = len(frames)
+    if "label" in kw and n > 1:
+        kw["label"] += f" ({n} seeds)"
+    (line,) = ax.step(t, mean, where="post", **kw)
+    if n > 1:
+        ax.fill_between(t, lo, hi, step="post", color=line.get_color(), alpha=0.18, lw=0)
 
 
 def _axes_lengths(ax, col="Ln_mm"):
     ax.set_xlabel("time t [s]")
     ax.set_ylabel({"Ln_mm": "number-average length $L_n$ [mm]", "Lw_mm": "weight-average length $L_w$ [mm]"}[col])
     ax.grid(alpha=0.3)
-
-
-def write_lengths_table(points: dict, path: Path, params: dict) -> None:
-    frames = []
-    for label, p in points.items():
-        df = p["lengths"].copy()
-        df.insert(0, "point", label)
-        for k, v in params[label].items():
-            df[k] = v
-        frames.append(df)
-    pd.concat(frames).to_csv(path, index=False, float_format="%.6g")
 
 
 def _params(overrides: dict) -> dict:
@@ -106,307 +165,357 @@ def _params(overrides: dict) -> dict:
     return out
 
 
-def report(studies: dict, dirs: dict, out: Path) -> int:
-    """Tables and plots of the studies ({study: {label: overrides}}) from the run directories
-    ``dirs`` ({label: run directory}, from the studies' sweep.json) into ``out``."""
-    plt = _plt()
-    out.mkdir(parents=True, exist_ok=True)
-    all_pts = {lab: load_point(dirs.get(lab)) for s in studies.values() for lab in s}
-    missing = [lab for lab, p in all_pts.items() if p is None]
-    if missing:
-        print(f"paper_report: not yet complete (run `python studies/paper.py run`): {', '.join(missing)}", file=sys.stderr)
-    pts = {lab: p for lab, p in all_pts.items() if p is not None}
-    params = {lab: _params(ov) for s in studies.values() for lab, ov in s.items()}
-    md = []
+def write_study_tables(got: dict[str, list[dict]], folder: Path, params: dict) -> None:
+    """Per study: ``lengths.csv`` and ``breaks.csv`` of every replicate, ``state.csv`` (orientation
+    and contacts per fibre over time), each row labelled with its point, replicate and seed."""
+    folder.mkdir(parents=True, exist_ok=True)
+    frames, brk, state = [], [], []
+    for label, reps in got.items():
+        for p in reps:
+            tag = {"point": label, "replicate": p["replicate"], "seed": p["seed"], **params[label]}
+            frames.append(p["lengths"].assign(**tag))
+            if len(p["breaks"]):
+                brk.append(p["breaks"].assign(**tag))
+            o, c = orientation(p), contacts_per_fibre(p)
+            if o is not None or c is not None:
+                s = o if c is None else c if o is None else pd.merge_asof(o, c, on="time_s", tolerance=1e-6)
+                state.append(s.assign(**tag))
+    first = lambda df: df[["point", "replicate", "seed", *[c for c in df.columns if c not in ("point", "replicate", "seed")]]]  # noqa: E731
+    first(pd.concat(frames)).to_csv(folder / "lengths.csv", index=False, float_format="%.6g")
+    if brk:
+        first(pd.concat(brk)).to_csv(folder / "breaks.csv", index=False, float_format="%.6g")
+    if state:
+        first(pd.concat(state)).to_csv(folder / "state.csv", index=False, float_format="%.5g")
 
-    # --- per-study length tables
-    for name, spec in studies.items():
-        got = {lab: pts[lab] for lab in spec if lab in pts}
-        if got:
-            (out / name).mkdir(parents=True, exist_ok=True)
-            write_lengths_table(got, out / name / "lengths.csv", params)
-            brk = [p["breaks"].assign(point=lab) for lab, p in got.items() if len(p["breaks"])]
-            if brk:
-                b = pd.concat(brk)
-                b[["point", *[c for c in b.columns if c != "point"]]].to_csv(out / name / "breaks.csv", index=False)
 
-    # --- Fig. 7/8: the 3 x 3 grid
-    grid = studies["fig07_08_grid"]
-    rcs, As = (200, 250, 300), (250, 500, 750)
-    g = lambda rc, a: pts.get(f"rc{rc}_A{a}")  # noqa: E731
-    if all(g(rc, a) for rc in rcs for a in As):
-        t_end = min(float(g(rc, a)["lengths"]["time_s"].iloc[-1]) for rc in rcs for a in As)
-        rows = []
-        for rc in rcs:
-            for a in As:
-                p = g(rc, a)
-                rows.append({"critical_radius_um": rc, "A_mN": a,
+def _trend_line(claim: str, d: Estimate, what: str, unit: str = "mm") -> dict:
+    return {"paper's claim": claim, "measure (paired by packing)": what,
+            "difference": d.text(3, unit), "verdict": verdict(d)}
+
+
+# ------------------------------------------------------------------------------------ sections
+def _grid(reps, params, out, md, trends, plt):
+    """Figs. 7/8: the 3 x 3 grid of R_c against A, 5 s each."""
+    g = lambda rc, a: reps.get(f"rc{rc}_A{a}", [])  # noqa: E731
+    have = [(rc, a) for rc in RCS for a in AS if g(rc, a)]
+    if not have:
+        return
+    folder = out / "fig07_08_grid"
+    rows, per_seed = [], []
+    for rc, a in have:
+        ps = g(rc, a)
+        t_end = end_time(ps)
+        rows.append({"R_c [um]": rc, "A [mN]": a, "seeds": len(ps),
+                     "breaks in 0.5 s": est(ps, lambda p: breaks_before(p, 0.5)).text(1),
+                     "Ln(1 s) [mm]": est(ps, lambda p: at(p["lengths"], 1.0, "Ln_mm")).text(3),
+                     f"Ln({t_end:g} s) [mm]": est(ps, lambda p: at(p["lengths"], t_end, "Ln_mm")).text(3),
+                     f"Lw({t_end:g} s) [mm]": est(ps, lambda p: at(p["lengths"], t_end, "Lw_mm")).text(3),
+                     "breaks total": est(ps, lambda p: len(p["breaks"])).text(1)})
+        for p in ps:
+            per_seed.append({"critical_radius_um": rc, "A_mN": a, "replicate": p["replicate"], "seed": p["seed"],
                              "breaks_first_0.5s": breaks_before(p, 0.5),
                              "Ln_1s_mm": at(p["lengths"], 1.0, "Ln_mm"), "Lw_1s_mm": at(p["lengths"], 1.0, "Lw_mm"),
-                             "Ln_5s_mm": at(p["lengths"], 5.0, "Ln_mm"), "Lw_5s_mm": at(p["lengths"], 5.0, "Lw_mm"),
-                             f"Ln_end_mm": at(p["lengths"], t_end, "Ln_mm"), f"Lw_end_mm": at(p["lengths"], t_end, "Lw_mm"),
-                             "breaks_total": len(p["breaks"])})
-        tab = pd.DataFrame(rows)
-        tab.to_csv(out / "fig07_08_grid" / "trend_table.csv", index=False, float_format="%.4g")
-        md.append(f"## Fig. 7/8: critical radius x A (end of run: {t_end:g} s)\n")
-        md.append(md_table(tab) + "\n")
-        ln5 = {(rc, a): at(g(rc, a)["lengths"], t_end, "Ln_mm") for rc in rcs for a in As}
-        md.append("Trend checks on Ln at the end of the run (lower Ln = more breakage):\n")
-        for a in As:
-            seq = [ln5[(rc, a)] for rc in rcs]
-            md.append(f"- A = {a} mN: Ln(R_c = 200, 250, 300) = {', '.join(f'{v:.3f}' for v in seq)} mm; "
-                      f"larger R_c breaks faster: {verdict(seq)}")
-        for rc in rcs:
-            seq = [ln5[(rc, a)] for a in As]
-            md.append(f"- R_c = {rc} um: Ln(A = 250, 500, 750) = {', '.join(f'{v:.3f}' for v in seq)} mm; "
-                      f"larger A breaks faster: {verdict(seq)}")
-        drop = {rc: ln5[(rc, 250)] - ln5[(rc, 750)] for rc in rcs}
-        md.append(f"- Effect of A (Ln at A = 250 minus at 750): " + ", ".join(f"R_c {rc}: {drop[rc]:.3f} mm" for rc in rcs)
-                  + f"; stronger at larger R_c: {'yes' if drop[300] > drop[200] else 'NO'}\n")
-        if plt:
-            for fig_name, outer, inner, key in (("fig07", As, rcs, "A"), ("fig08", rcs, As, "R_c")):
-                fig, axs = plt.subplots(1, 3, figsize=(13, 3.8), sharey=True)
-                for ax, o in zip(axs, outer):
-                    for i in inner:
-                        rc, a = (i, o) if key == "A" else (o, i)
-                        lab = f"$R_c$ = {rc} µm" if key == "A" else f"A = {a} mN"
-                        _curve(ax, g(rc, a), "Ln_mm", label=lab)
-                    ax.set_title(f"A = {o} mN" if key == "A" else f"$R_c$ = {o} µm")
-                    _axes_lengths(ax)
-                    ax.legend()
-                fig.suptitle(f"{'Fig. 7' if key == 'A' else 'Fig. 8'} (scaled cell): $L_n$ at varying "
-                             f"{'critical radius' if key == 'A' else 'excluded-volume constant A'}")
-                fig.tight_layout()
-                fig.savefig(out / "fig07_08_grid" / f"{fig_name}_Ln.png", dpi=110)
-                plt.close(fig)
+                             "Ln_end_mm": at(p["lengths"], t_end, "Ln_mm"), "Lw_end_mm": at(p["lengths"], t_end, "Lw_mm"),
+                             "end_s": t_end, "breaks_total": len(p["breaks"])})
+    folder.mkdir(parents=True, exist_ok=True)
+    pd.DataFrame(per_seed).to_csv(folder / "trend_table.csv", index=False, float_format="%.4g")
+    missing = [f"rc{rc}_A{a}" for rc in RCS for a in AS if (rc, a) not in have]
+    md.append("## Figs. 7/8: critical radius R_c x excluded-volume constant A\n")
+    if missing:
+        md.append(f"Points not yet complete: {', '.join(missing)}.\n")
+    md.append(f"Mean over the packing seeds ± the {CONFIDENCE:.0%} t interval of the mean.\n")
+    md.append(md_table(pd.DataFrame(rows)) + "\n")
 
-    # --- Fig. 6: empirical A = 1665
-    p6, p500 = pts.get("rc200_A1665"), g(200, 500)
-    if p6:
-        md.append("## Fig. 6: empirical A = G mu / 2 = 1665 mN (R_c = 200 um)\n")
-        rows = []
-        for lab, p in (("A = 1665 mN", p6), ("A = 500 mN", p500)):
-            if p:
-                t_end = float(p["lengths"]["time_s"].iloc[-1])
-                rows.append({"case": lab, "breaks_first_0.5s": breaks_before(p, 0.5), "Ln_1s_mm": at(p["lengths"], 1, "Ln_mm"),
-                             "Lw_1s_mm": at(p["lengths"], 1, "Lw_mm"), "Ln_end_mm": at(p["lengths"], t_end, "Ln_mm"),
-                             "Lw_end_mm": at(p["lengths"], t_end, "Lw_mm"), "end_s": t_end})
-        md.append(md_table(pd.DataFrame(rows)) + "\n")
-        if plt:
-            fig, ax = plt.subplots(figsize=(6, 4))
-            for lab, p, c in (("A = 1665 mN", p6, "C3"), ("A = 500 mN", p500, "C0")):
-                if p:
-                    _curve(ax, p, "Ln_mm", color=c, label=f"$L_n$, {lab}")
-                    _curve(ax, p, "Lw_mm", color=c, ls="--", label=f"$L_w$, {lab}")
-            _axes_lengths(ax)
-            ax.set_ylabel("fibre length [mm]")
-            ax.set_title("Fig. 6 (scaled cell): empirical A, $R_c$ = 200 µm")
-            ax.legend()
+    t_end = min(end_time(g(rc, a)) for rc, a in have)
+    ln_end = lambda rc, a: by_rep(g(rc, a), lambda p: at(p["lengths"], t_end, "Ln_mm"))  # noqa: E731
+    for a in AS:  # a larger R_c breaks faster: Ln(200) - Ln(300) > 0
+        lo, hi = next(((x, y) for x, y in ((200, 300), (200, 250), (250, 300)) if g(x, a) and g(y, a)), (None, None))
+        if lo:
+            trends.append(_trend_line(f"larger R_c breaks faster (Fig. 7, A = {a} mN)", paired(ln_end(lo, a), ln_end(hi, a)),
+                                      f"Ln(R_c {lo}) - Ln(R_c {hi}) at {t_end:g} s"))
+    for rc in RCS:  # a larger A breaks faster
+        lo, hi = next(((x, y) for x, y in ((250, 750), (250, 500), (500, 750)) if g(rc, x) and g(rc, y)), (None, None))
+        if lo:
+            trends.append(_trend_line(f"larger A breaks faster (Fig. 8, R_c = {rc} um)", paired(ln_end(rc, lo), ln_end(rc, hi)),
+                                      f"Ln(A {lo}) - Ln(A {hi}) at {t_end:g} s"))
+    if all(g(rc, a) for rc in (200, 300) for a in (250, 750)):
+        eff = {rc: {r: ln_end(rc, 250)[r] - ln_end(rc, 750)[r] for r in set(ln_end(rc, 250)) & set(ln_end(rc, 750))}
+               for rc in (200, 300)}
+        trends.append(_trend_line("...more so at a larger R_c (Fig. 8)", paired(eff[300], eff[200]),
+                                  f"[Ln(A 250) - Ln(A 750)] at R_c 300 minus the same at R_c 200, {t_end:g} s"))
+    if plt:
+        n_fib = g(*have[0])[0]["summary"]["n_fibres_initial"]
+        for fig_name, outer, inner, key in (("fig07", AS, RCS, "A"), ("fig08", RCS, AS, "R_c")):
+            fig, axs = plt.subplots(1, 3, figsize=(13, 3.8), sharey=True)
+            for ax, o in zip(axs, outer):
+                for i in inner:
+                    rc, a = (i, o) if key == "A" else (o, i)
+                    _band(ax, g(rc, a), "Ln_mm", label=f"$R_c$ = {rc} µm" if key == "A" else f"A = {a} mN")
+                ax.set_title(f"A = {o} mN" if key == "A" else f"$R_c$ = {o} µm")
+                _axes_lengths(ax)
+                if ax.get_legend_handles_labels()[0]:
+                    ax.legend(fontsize=8)
+            fig.suptitle(f"{'Fig. 7' if key == 'A' else 'Fig. 8'}: $L_n$ at varying "
+                         f"{'critical radius' if key == 'A' else 'excluded-volume constant A'} "
+                         f"({n_fib} fibres; seed mean, band = min-max over seeds)")
             fig.tight_layout()
-            fig.savefig(out / "fig06_empirical_A" / "fig06_lengths.png", dpi=110)
+            fig.savefig(folder / f"{fig_name}_Ln.png", dpi=110)
             plt.close(fig)
+        # what the paper explains the slowdown by: alignment, and the contacts carried
+        fig, axs = plt.subplots(1, 3, figsize=(14, 3.8))
+        for rc, a in have:
+            lab = f"$R_c$ {rc} µm, A {a} mN"
+            _band(axs[0], g(rc, a), "a_xx", table=orientation, label=lab)
+            _band(axs[1], g(rc, a), "a_xy", table=orientation, label=lab)
+            _band(axs[2], g(rc, a), "contacts_per_fibre", table=contacts_per_fibre, label=lab)
+        for ax, yl in zip(axs, ("orientation $a_{xx}$ (flow direction) [-]", "orientation $a_{xy}$ (flow-gradient) [-]",
+                                "contacts per fibre [-] (segment pairs in force range)")):
+            ax.set_xlabel("time t [s]")
+            ax.set_ylabel(yl)
+            ax.grid(alpha=0.3)
+        axs[0].legend(fontsize=7)
+        fig.suptitle("Figs. 7/8 cell: fibre alignment and contacts over time (seed mean, band = min-max)")
+        fig.tight_layout()
+        fig.savefig(folder / "orientation_contacts.png", dpi=110)
+        plt.close(fig)
+    # end values of the state the paper explains the slowdown by
+    srows = []
+    for rc, a in have:
+        ps = g(rc, a)
+        o = [orientation(p) for p in ps]
+        c = [contacts_per_fibre(p) for p in ps]
+        if all(x is not None for x in o):
+            srows.append({"R_c [um]": rc, "A [mN]": a,
+                          "a_xx(0)": estimate([f["a_xx"].iloc[0] for f in o]).text(3),
+                          "a_xx(end)": estimate([f["a_xx"].iloc[-1] for f in o]).text(3),
+                          "contacts per fibre (0)": estimate([f["contacts_per_fibre"].iloc[0] for f in c if f is not None]).text(1),
+                          "contacts per fibre (end)": estimate([f["contacts_per_fibre"].iloc[-1] for f in c if f is not None]).text(1)})
+    if srows:
+        md.append("Alignment and contacts (`state.csv`, plot `orientation_contacts.png`): per-segment a_xx along the "
+                  "flow, and segment pairs within the contact force's range per fibre, at the start and end.\n")
+        md.append(md_table(pd.DataFrame(srows)) + "\n")
 
-    # --- Fig. 10/11: relaxation ramp
-    ramp = {rc: pts.get(f"ramp_rc{rc}_A500") for rc in rcs}
-    if any(ramp.values()):
-        md.append("## Fig. 10/11: shear-rate ramp 0 -> 16.65 1/s over the first 1 s (A = 500 mN)\n")
-        rows = []
-        for rc in rcs:
-            for lab, p in (("ramp", ramp[rc]), ("no ramp (Fig. 7b)", g(rc, 500))):
-                if p:
-                    rows.append({"critical_radius_um": rc, "case": lab, "breaks_first_1s": breaks_before(p, 1.0),
-                                 "Ln_1s_mm": at(p["lengths"], 1, "Ln_mm"), "Ln_5s_mm": at(p["lengths"], 5, "Ln_mm"),
-                                 "Lw_5s_mm": at(p["lengths"], 5, "Lw_mm")})
-        rest = pts.get("ramp_rest_rc300_A500")
-        if rest:
-            rows.append({"critical_radius_um": 300, "case": "ramp, joints checked from 0.1 s (after the rest level)",
-                         "breaks_first_1s": breaks_before(rest, 1.0), "Ln_1s_mm": at(rest["lengths"], 1, "Ln_mm"),
-                         "Ln_5s_mm": at(rest["lengths"], 5, "Ln_mm"), "Lw_5s_mm": at(rest["lengths"], 5, "Lw_mm")})
-        tab = pd.DataFrame(rows)
-        tab.to_csv(out / "fig10_11_relaxation" / "early_burst.csv", index=False, float_format="%.4g")
-        md.append(md_table(tab) + "\n")
-        for rc in rcs:
-            if ramp[rc] and g(rc, 500):
-                a, b = breaks_before(ramp[rc], 1.0), breaks_before(g(rc, 500), 1.0)
-                md.append(f"- R_c = {rc} um: breaks in the first 1 s {a} with the ramp vs {b} without; "
-                          f"relaxation removes the early burst: {'yes' if a < b else 'NO'}")
-        if rest and g(300, 500):
-            a, b = breaks_before(rest, 1.0), breaks_before(g(300, 500), 1.0)
-            md.append(f"- R_c = 300 um, relaxed at rest before checks: breaks in the first 1 s {a} vs {b} without ramp; "
-                      f"early burst removed: {'yes' if a < b else 'NO'}")
-        md.append("")
-        if plt:
-            fig, axs = plt.subplots(1, 2, figsize=(11, 4))
-            if rest:
-                _curve(axs[0], rest, "Ln_mm", color="C2", ls="--", label="$R_c$ = 300 µm, ramp, checks from 0.1 s")
-            for rc, c in zip(rcs, ("C0", "C1", "C2")):
-                if ramp[rc]:
-                    _curve(axs[0], ramp[rc], "Ln_mm", color=c, label=f"$R_c$ = {rc} µm, ramp")
-                if g(rc, 500):
-                    _curve(axs[0], g(rc, 500), "Ln_mm", color=c, ls=":", label=f"$R_c$ = {rc} µm, no ramp")
-            _axes_lengths(axs[0])
-            axs[0].set_title("Fig. 10 (scaled cell): A = 500 mN")
-            axs[0].legend(fontsize=8)
-            if ramp[200]:
-                for p, ls, lab in ((ramp[200], "-", "ramp"), (g(200, 500), ":", "no ramp")):
-                    if p:
-                        _curve(axs[1], p, "Ln_mm", color="C0", ls=ls, label=f"$L_n$, {lab}")
-                        _curve(axs[1], p, "Lw_mm", color="C3", ls=ls, label=f"$L_w$, {lab}")
-                _axes_lengths(axs[1])
-                axs[1].set_ylabel("fibre length [mm]")
-                axs[1].set_title("Fig. 11 (scaled cell): $R_c$ = 200 µm, A = 500 mN")
-                axs[1].legend(fontsize=8)
-            fig.tight_layout()
-            fig.savefig(out / "fig10_11_relaxation" / "fig10_11_lengths.png", dpi=110)
-            plt.close(fig)
 
-    # --- Fig. 14/15: ramp + probabilistic breakage
-    pp = pts.get("ramp_prob_m15_A500")
-    if pp:
-        spec = studies["fig14_15_probabilistic"]["ramp_prob_m15_A500"]
-        rmin, rmax, m = (float(spec["breakage.min_radius"].split()[0]), float(spec["breakage.max_radius"].split()[0]),
-                         float(spec["breakage.m"]))
-        t_end = float(pp["lengths"]["time_s"].iloc[-1])
-        r = pp["breaks"]["radius_um"].to_numpy(float)
-        md.append(f"## Fig. 14/15: ramp + probabilistic breakage (m = {m:g}, R between {rmin:g} and {rmax:g} um, A = 500 mN)\n")
-        rows = []
-        for lab, p in (("probabilistic, ramp", pp), ("critical 200 um, ramp", ramp[200])):
-            if p:
-                rows.append({"case": lab, "breaks_first_2s": breaks_before(p, 2.0), "Ln_2s_mm": at(p["lengths"], 2, "Ln_mm"),
-                             "Ln_5s_mm": at(p["lengths"], 5, "Ln_mm"), "Lw_5s_mm": at(p["lengths"], 5, "Lw_mm"),
-                             "breaks_total": len(p["breaks"])})
-        md.append(md_table(pd.DataFrame(rows)) + "\n")
-        if ramp[200]:
-            a, b = breaks_before(pp, 2.0), breaks_before(ramp[200], 2.0)
-            md.append(f"- breaks in the first 2 s: {a} probabilistic vs {b} critical (200 um); lower initial rate: {'yes' if a < b else 'NO'}")
-        if len(r):
-            q = np.percentile(r, [10, 50, 90])
-            md.append(f"- break radii (n = {len(r)}, up to {t_end:g} s): mean {r.mean():.1f} um, std {r.std(ddof=1) if len(r) > 1 else 0:.1f} um, "
-                      f"10/50/90 % {q[0]:.0f}/{q[1]:.0f}/{q[2]:.0f} um, range {r.min():.0f}-{r.max():.0f} um\n")
-        edges = np.arange(100.0, 420.0, 20.0)
-        counts, _ = np.histogram(r, edges)
-        # eq. 17 strength distribution for comparison: P(bin) = F(lo) - F(hi), F = broken_fraction
-        f_eq17 = broken_fraction(edges[:-1] * 1e-3, rmin * 1e-3, rmax * 1e-3, m) - broken_fraction(edges[1:] * 1e-3, rmin * 1e-3, rmax * 1e-3, m)
-        pd.DataFrame({"radius_lo_um": edges[:-1], "radius_hi_um": edges[1:], "breaks": counts,
-                      "fraction": counts / max(1, len(r)), "eq17_strength_fraction": f_eq17}).to_csv(
-            out / "fig14_15_probabilistic" / "break_radius_histogram.csv", index=False, float_format="%.4g")
-        if plt:
-            fig, axs = plt.subplots(1, 2, figsize=(11, 4))
-            for lab, p, c in (("probabilistic m = 15, ramp", pp, "C0"), ("critical 200 µm, ramp", ramp[200], "C7")):
-                if p:
-                    _curve(axs[0], p, "Ln_mm", color=c, label=f"$L_n$, {lab}")
-                    _curve(axs[0], p, "Lw_mm", color=c, ls="--", label=f"$L_w$, {lab}")
-            _axes_lengths(axs[0])
-            axs[0].set_ylabel("fibre length [mm]")
-            axs[0].set_title("Fig. 14 (scaled cell)")
-            axs[0].legend(fontsize=8)
-            axs[1].bar(edges[:-1], counts / max(1, len(r)), width=20.0, align="edge", edgecolor="k", label=f"breaks in the run (n = {len(r)})")
-            axs[1].step(edges[:-1], f_eq17, where="post", color="C3", label="eq. 17 joint strengths")
-            axs[1].set_xlabel("radius of curvature at break [µm]")
-            axs[1].set_ylabel("fraction of breaks per 20 µm bin [-]")
-            axs[1].set_title(f"Fig. 15 (scaled cell): break radii, 0-{t_end:g} s")
-            axs[1].legend(fontsize=8)
-            fig.tight_layout()
-            fig.savefig(out / "fig14_15_probabilistic" / "fig14_15.png", dpi=110)
-            plt.close(fig)
+def _fig06(reps, md, trends, plt, out):
+    p6, p500 = reps.get("rc200_A1665", []), reps.get("rc200_A500", [])
+    if not p6:
+        return
+    md.append("## Fig. 6: empirical A = G mu / 2 = 1665 mN (R_c = 200 um)\n")
+    rows = []
+    for lab, ps in (("A = 1665 mN", p6), ("A = 500 mN", p500)):
+        if ps:
+            t_end = end_time(ps)
+            rows.append({"case": lab, "seeds": len(ps), "breaks in 0.5 s": est(ps, lambda p: breaks_before(p, 0.5)).text(1),
+                         "Ln(1 s) [mm]": est(ps, lambda p: at(p["lengths"], 1, "Ln_mm")).text(3),
+                         "Ln(end) [mm]": est(ps, lambda p: at(p["lengths"], t_end, "Ln_mm")).text(3),
+                         "Lw(end) [mm]": est(ps, lambda p: at(p["lengths"], t_end, "Lw_mm")).text(3), "end [s]": t_end})
+    md.append(md_table(pd.DataFrame(rows)) + "\n")
+    if p500:
+        t = min(end_time(p6), end_time(p500))
+        ln = lambda ps: by_rep(ps, lambda p: at(p["lengths"], t, "Ln_mm"))  # noqa: E731
+        trends.append(_trend_line("A = 1665 breaks too fast (Fig. 6)", paired(ln(p500), ln(p6)),
+                                  f"Ln(A 500) - Ln(A 1665) at {t:g} s"))
+    if plt:
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for lab, ps, c in (("A = 1665 mN", p6, "C3"), ("A = 500 mN", p500, "C0")):
+            _band(ax, ps, "Ln_mm", color=c, label=f"$L_n$, {lab}")
+            _band(ax, ps, "Lw_mm", color=c, ls="--", label=f"$L_w$, {lab}")
+        _axes_lengths(ax)
+        ax.set_ylabel("fibre length [mm]")
+        ax.set_title("Fig. 6: empirical A, $R_c$ = 200 µm")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        (out / "fig06_empirical_A").mkdir(parents=True, exist_ok=True)
+        fig.savefig(out / "fig06_empirical_A" / "fig06_lengths.png", dpi=110)
+        plt.close(fig)
 
-    # --- how close the joints come to breaking: joint-radius census from the dumps
-    census_runs = [(lab, txt) for lab, txt in (("rc200_A500", "no ramp, R_c 200 µm"), ("ramp_rc200_A500", "ramp, R_c 200 µm"),
-                                              ("ramp_prob_m15_A500", "ramp, probabilistic")) if lab in pts]
-    if census_runs:
-        from fibrelammps.analysis import JointCurvature
 
-        rows, res = [], {}
-        for lab, _ in census_runs:
-            r = JointCurvature.from_run(dirs[lab], thresholds_um=(200.0, 250.0, 300.0)).run().results
-            res[lab] = r
-            for i, t in enumerate(r.times):
-                rows.append({"point": lab, "time_s": t, "n_joints": r.n_joints[i], "min_radius_um": r.min_radius_um[i],
-                             "joints_R_lt_200um": r.count_below[i, 0], "joints_R_lt_250um": r.count_below[i, 1],
-                             "joints_R_lt_300um": r.count_below[i, 2]})
-        (out / "joint_census").mkdir(parents=True, exist_ok=True)
-        cen = pd.DataFrame(rows)
-        cen.to_csv(out / "joint_census" / "joint_census.csv", index=False, float_format="%.5g")
-        md.append("## Joint census: how close the joints come to breaking (from the dumps)\n")
-        for lab, txt in census_runs:
-            c = cen[cen.point == lab]
-            later = c[c.time_s >= 0.5]
-            head = (f"- {lab} ({txt}): joints with R < 300 um: {int(c.joints_R_lt_300um.iloc[0])} of "
-                    f"{int(c.n_joints.iloc[0])} at t = 0")
-            if later.empty:  # a run shorter than 0.5 s
-                md.append(head + f"; the run ends at {c.time_s.max():g} s, before 0.5 s")
-                continue
-            md.append(head + f", from 0.5 s on {int((later.joints_R_lt_300um > 0).sum())} of {len(later)} frames have any "
-                      f"(at most {int(later.joints_R_lt_300um.max())}); median of the frame's smallest radius "
-                      f"from 0.5 s on: {later.min_radius_um.median():.0f} um")
-        md.append("")
-        if plt:
-            fig, axs = plt.subplots(1, 2, figsize=(11, 4))
-            for lab, txt in census_runs:
-                r = res[lab]
-                axs[0].plot(r.times, r.count_below[:, 2], label=txt)
-                axs[1].plot(r.times, r.min_radius_um, label=txt)
-            axs[0].set_ylabel("joints with R < 300 µm [-]")
-            axs[1].set_ylabel("smallest joint radius in the frame [µm]")
-            axs[1].set_yscale("log")
-            for ax in axs:
-                ax.set_xlabel("time t [s]")
-                ax.grid(alpha=0.3)
-                ax.legend(fontsize=8)
-            fig.suptitle("Joint curvature census (frames every 0.1 s)")
-            fig.tight_layout()
-            fig.savefig(out / "joint_census" / "joint_census.png", dpi=110)
-            plt.close(fig)
+def _fig10_11(reps, md, trends, plt, out):
+    g = lambda rc: reps.get(f"rc{rc}_A500", [])  # noqa: E731
+    ramp = {rc: reps.get(f"ramp_rc{rc}_A500", []) for rc in RCS}
+    if not any(ramp.values()):
+        return
+    md.append("## Figs. 10/11: shear-rate ramp 0 -> 16.65 1/s over the first 1 s (A = 500 mN)\n")
+    rows = []
+    rest = reps.get("ramp_rest_rc300_A500", [])
+    cases = [(rc, lab, ps) for rc in RCS for lab, ps in (("ramp", ramp[rc]), ("no ramp (Fig. 7b)", g(rc)))]
+    cases.append((300, "ramp, joints checked from 0.1 s (after the rest level)", rest))
+    for rc, lab, ps in cases:
+        if ps:
+            rows.append({"R_c [um]": rc, "case": lab, "seeds": len(ps),
+                         "breaks in 1 s": est(ps, lambda p: breaks_before(p, 1.0)).text(1),
+                         "Ln(1 s) [mm]": est(ps, lambda p: at(p["lengths"], 1, "Ln_mm")).text(3),
+                         "Ln(5 s) [mm]": est(ps, lambda p: at(p["lengths"], 5, "Ln_mm")).text(3),
+                         "Lw(5 s) [mm]": est(ps, lambda p: at(p["lengths"], 5, "Lw_mm")).text(3)})
+    (out / "fig10_11_relaxation").mkdir(parents=True, exist_ok=True)
+    pd.DataFrame(rows).to_csv(out / "fig10_11_relaxation" / "early_burst.csv", index=False)
+    md.append(md_table(pd.DataFrame(rows)) + "\n")
+    for rc in RCS:
+        if ramp[rc] and g(rc):
+            b1 = lambda ps: by_rep(ps, lambda p: breaks_before(p, 1.0))  # noqa: E731
+            trends.append(_trend_line(f"the ramp reduces the early breakage (Fig. 10, R_c = {rc} um)",
+                                      paired(b1(g(rc)), b1(ramp[rc])), "breaks in the first 1 s without minus with the ramp",
+                                      unit="breaks"))
+    if plt:
+        fig, axs = plt.subplots(1, 2, figsize=(11, 4))
+        _band(axs[0], rest, "Ln_mm", color="C2", ls="--", label="$R_c$ = 300 µm, ramp, checks from 0.1 s")
+        for rc, c in zip(RCS, ("C0", "C1", "C2")):
+            _band(axs[0], ramp[rc], "Ln_mm", color=c, label=f"$R_c$ = {rc} µm, ramp")
+            _band(axs[0], g(rc), "Ln_mm", color=c, ls=":", label=f"$R_c$ = {rc} µm, no ramp")
+        _axes_lengths(axs[0])
+        axs[0].set_title("Fig. 10: A = 500 mN")
+        axs[0].legend(fontsize=7)
+        for ps, ls, lab in ((ramp[200], "-", "ramp"), (g(200), ":", "no ramp")):
+            _band(axs[1], ps, "Ln_mm", color="C0", ls=ls, label=f"$L_n$, {lab}")
+            _band(axs[1], ps, "Lw_mm", color="C3", ls=ls, label=f"$L_w$, {lab}")
+        _axes_lengths(axs[1])
+        axs[1].set_ylabel("fibre length [mm]")
+        axs[1].set_title("Fig. 11: $R_c$ = 200 µm, A = 500 mN")
+        axs[1].legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / "fig10_11_relaxation" / "fig10_11_lengths.png", dpi=110)
+        plt.close(fig)
 
-    # --- speed against error: the study's numerics against strict ones, and a second seed
-    chk = {k: pts.get(f"check_{k}_rc300_A500") for k in ("fast", "strict", "seed2")}
-    if chk["fast"] and chk["strict"]:
-        md.append("## Numerics check: the study's speed choices against strict numerics (R_c = 300 um, A = 500 mN, first 1 s)\n")
-        rows = []
-        for k, lab in (("fast", "study numerics (safety 0.75, bonds 7 %, check tol. 0.05)"),
-                       ("strict", "strict (safety 0.5, bonds 2 %, check tol. 0.02)"), ("seed2", "study numerics, other packing seed")):
-            p = chk[k]
-            if p:
-                r = p["breaks"]["radius_um"].to_numpy(float)
-                rows.append({"case": lab, "dt_s": p["summary"]["dt_s"], "wall_s": round(p["summary"]["wall_time_s"]),
-                             "breaks_1s": breaks_before(p, 1.0), "mean_break_radius_um": float(r.mean()) if len(r) else float("nan"),
-                             "Ln_0.5s_mm": at(p["lengths"], 0.5, "Ln_mm"), "Ln_1s_mm": at(p["lengths"], 1.0, "Ln_mm"),
-                             "Lw_1s_mm": at(p["lengths"], 1.0, "Lw_mm")})
-        md.append(md_table(pd.DataFrame(rows)) + "\n")
-        wf, ws = chk["fast"]["summary"]["wall_time_s"], chk["strict"]["summary"]["wall_time_s"]
-        d_num = abs(at(chk["fast"]["lengths"], 1.0, "Ln_mm") - at(chk["strict"]["lengths"], 1.0, "Ln_mm"))
-        line = f"Speed-up of the study numerics: {ws / wf:.1f}x; |Ln(1 s)| difference to strict: {d_num:.3f} mm"
-        if chk["seed2"]:
-            d_seed = abs(at(chk["fast"]["lengths"], 1.0, "Ln_mm") - at(chk["seed2"]["lengths"], 1.0, "Ln_mm"))
-            line += f", against {d_seed:.3f} mm between two packing seeds"
-        md.append(line + ".\n")
-        (out / "numerics_check").mkdir(parents=True, exist_ok=True)
-        pd.DataFrame(rows).to_csv(out / "numerics_check" / "speed_vs_error.csv", index=False, float_format="%.5g")
 
-    # --- cost of every point
+def _fig14_15(reps, studies, md, trends, plt, out):
+    pp = reps.get("ramp_prob_m15_A500", [])
+    if not pp:
+        return
+    crit = reps.get("ramp_rc200_A500", [])
+    spec = studies["fig14_15_probabilistic"]["ramp_prob_m15_A500"]
+    rmin, rmax, m = (float(spec["breakage.min_radius"].split()[0]), float(spec["breakage.max_radius"].split()[0]),
+                     float(spec["breakage.m"]))
+    t_end = end_time(pp)
+    r = np.concatenate([p["breaks"]["radius_um"].to_numpy(float) for p in pp])
+    md.append(f"## Figs. 14/15: ramp + probabilistic breakage (m = {m:g}, R between {rmin:g} and {rmax:g} um, A = 500 mN)\n")
+    rows = []
+    for lab, ps in (("probabilistic, ramp", pp), ("critical 200 um, ramp", crit)):
+        if ps:
+            rows.append({"case": lab, "seeds": len(ps), "breaks in 2 s": est(ps, lambda p: breaks_before(p, 2.0)).text(1),
+                         "Ln(2 s) [mm]": est(ps, lambda p: at(p["lengths"], 2, "Ln_mm")).text(3),
+                         "Ln(5 s) [mm]": est(ps, lambda p: at(p["lengths"], 5, "Ln_mm")).text(3),
+                         "breaks total": est(ps, lambda p: len(p["breaks"])).text(1)})
+    md.append(md_table(pd.DataFrame(rows)) + "\n")
+    if crit:
+        b2 = lambda ps: by_rep(ps, lambda p: breaks_before(p, 2.0))  # noqa: E731
+        trends.append(_trend_line("probabilistic breakage lowers the initial rate (Fig. 14)", paired(b2(crit), b2(pp)),
+                                  "breaks in the first 2 s, critical minus probabilistic", unit="breaks"))
+    if len(r):
+        q = np.percentile(r, [10, 50, 90])
+        md.append(f"- break radii (n = {len(r)} over {len(pp)} seeds, up to {t_end:g} s): mean {r.mean():.1f} um, "
+                  f"std {r.std(ddof=1) if len(r) > 1 else 0:.1f} um, 10/50/90 % {q[0]:.0f}/{q[1]:.0f}/{q[2]:.0f} um, "
+                  f"range {r.min():.0f}-{r.max():.0f} um\n")
+    edges = np.arange(100.0, 420.0, 20.0)
+    counts, _ = np.histogram(r, edges)
+    # eq. 17 strength distribution for comparison: P(bin) = F(lo) - F(hi), F = broken_fraction
+    f_eq17 = (broken_fraction(edges[:-1] * 1e-3, rmin * 1e-3, rmax * 1e-3, m)
+              - broken_fraction(edges[1:] * 1e-3, rmin * 1e-3, rmax * 1e-3, m))
+    (out / "fig14_15_probabilistic").mkdir(parents=True, exist_ok=True)
+    pd.DataFrame({"radius_lo_um": edges[:-1], "radius_hi_um": edges[1:], "breaks": counts,
+                  "fraction": counts / max(1, len(r)), "eq17_strength_fraction": f_eq17}).to_csv(
+        out / "fig14_15_probabilistic" / "break_radius_histogram.csv", index=False, float_format="%.4g")
+    if plt:
+        fig, axs = plt.subplots(1, 2, figsize=(11, 4))
+        for lab, ps, c in (("probabilistic m = 15, ramp", pp, "C0"), ("critical 200 µm, ramp", crit, "C7")):
+            _band(axs[0], ps, "Ln_mm", color=c, label=f"$L_n$, {lab}")
+            _band(axs[0], ps, "Lw_mm", color=c, ls="--", label=f"$L_w$, {lab}")
+        _axes_lengths(axs[0])
+        axs[0].set_ylabel("fibre length [mm]")
+        axs[0].set_title("Fig. 14")
+        axs[0].legend(fontsize=8)
+        axs[1].bar(edges[:-1], counts / max(1, len(r)), width=20.0, align="edge", edgecolor="k",
+                   label=f"breaks in the runs (n = {len(r)})")
+        axs[1].step(edges[:-1], f_eq17, where="post", color="C3", label="eq. 17 joint strengths")
+        axs[1].set_xlabel("radius of curvature at break [µm]")
+        axs[1].set_ylabel("fraction of breaks per 20 µm bin [-]")
+        axs[1].set_title(f"Fig. 15: break radii, 0-{t_end:g} s")
+        axs[1].legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "fig14_15_probabilistic" / "fig14_15.png", dpi=110)
+        plt.close(fig)
+
+
+def _numerics(reps, md, out):
+    chk = {k: reps.get(f"check_{k}_rc300_A500", []) for k in ("fast", "strict", "seed2")}
+    if not (chk["fast"] and chk["strict"]):
+        return
+    md.append("## Numerics check: the study's speed choices against strict numerics (R_c = 300 um, A = 500 mN, first 1 s)\n")
+    rows = []
+    for k, lab in (("fast", "study numerics"), ("strict", "strict numerics"), ("seed2", "study numerics, other packing seed")):
+        for p in chk[k]:
+            rows.append({"case": lab, "dt_s": p["summary"]["dt_s"], "wall_s": round(p["summary"]["wall_time_s"]),
+                         "breaks_1s": breaks_before(p, 1.0), "Ln_0.5s_mm": at(p["lengths"], 0.5, "Ln_mm"),
+                         "Ln_1s_mm": at(p["lengths"], 1.0, "Ln_mm"), "Lw_1s_mm": at(p["lengths"], 1.0, "Lw_mm")})
+    md.append(md_table(pd.DataFrame(rows)) + "\n")
+    (out / "numerics_check").mkdir(parents=True, exist_ok=True)
+    pd.DataFrame(rows).to_csv(out / "numerics_check" / "speed_vs_error.csv", index=False, float_format="%.5g")
+
+
+def _cost(reps, studies, md, out):
     rows = []
     study_of = {lab: name for name, spec in studies.items() for lab in spec}
-    for lab, p in pts.items():
-        s = p["summary"]
-        rows.append({"study": study_of[lab], "point": lab, "simulated_s": s["simulated_time_s"], "steps": s["steps"], "dt_s": s["dt_s"],
-                     "wall_s": round(s["wall_time_s"]), "n_breaks": s["n_breaks"], "max_bond_strain_pct": 100 * s["max_bond_strain"]})
-    if rows:
-        cost = pd.DataFrame(rows)
-        cost.to_csv(out / "wall_times.csv", index=False, float_format="%.4g")
-        md.append("## Cost (one core each, two points side by side on the 2-core machine)\n")
-        md.append(md_table(cost, 4) + "\n")
-        per = cost.groupby("study", sort=False)["wall_s"].sum()
-        md.append("Wall time per study (core-seconds, sum over its points): "
-                  + ", ".join(f"{k} {v:.0f} s" for k, v in per.items())
-                  + f". Total: {cost['wall_s'].sum() / 3600:.2f} core-hours.\n")
-        s0 = next(iter(pts.values()))["summary"]
-        box = s0["scene_info"]["box_mm"]
-        head = [f"# Paper study results (generated by `python studies/paper.py report`)\n",
-                f"Cell: {s0['n_fibres_initial']} fibres of 2.5 mm ({s0['n_beads']} segments), box "
-                f"{box[0]:.3f} x {box[1]:.3f} x {box[2]:.3f} mm, volume fraction {s0['scene_info']['volume_fraction']:.4f}, "
-                f"dt = {s0['dt_s']:.3g} s. Commit {_git()}.\n"]
-        (out / "RESULTS.md").write_text("\n".join(head + md) + "\n")
-        print(f"wrote {out / 'RESULTS.md'}")
+    for lab, ps in reps.items():
+        for p in ps:
+            s = p["summary"]
+            rows.append({"study": study_of[lab], "point": lab, "replicate": p["replicate"], "simulated_s": s["simulated_time_s"],
+                         "steps": s["steps"], "dt_s": s["dt_s"], "ranks": s.get("mpi_ranks", 1),
+                         "wall_s": round(s["wall_time_s"]), "n_breaks": s["n_breaks"]})
+    if not rows:
+        return
+    cost = pd.DataFrame(rows)
+    cost.to_csv(out / "wall_times.csv", index=False, float_format="%.4g")
+    md.append("## Cost (wall time per run on this 2-core machine, one run at a time)\n")
+    md.append(md_table(cost, 4) + "\n")
+    per = cost.groupby("study", sort=False)["wall_s"].sum()
+    md.append("Wall time per study (sum over its runs): " + ", ".join(f"{k} {v / 3600:.2f} h" for k, v in per.items())
+              + f". Total: {cost['wall_s'].sum() / 3600:.2f} h.\n")
+
+
+def report(studies: dict, dirs: dict, out: Path) -> int:
+    """Tables and plots of the studies ({study: {label: overrides}}) from the run directories
+    ``dirs`` ({label: [run directory of each replicate]}) into ``out``."""
+    plt = _plt()
+    out.mkdir(parents=True, exist_ok=True)
+    labels = [lab for s in studies.values() for lab in s]
+    reps = {lab: load_replicates(dirs.get(lab)) for lab in labels}
+    n_all = {lab: len(dirs.get(lab) or []) for lab in labels}
+    short = [f"{lab} ({len(reps[lab])}/{n_all[lab]})" for lab in labels if len(reps[lab]) < n_all[lab]]
+    if short:
+        print(f"paper_report: not yet complete (seeds done/listed; `python studies/paper.py run`): {', '.join(short)}",
+              file=sys.stderr)
+    params = {lab: _params(ov) for s in studies.values() for lab, ov in s.items()}
+    md, trends = [], []
+    for name, spec in studies.items():
+        got = {lab: reps[lab] for lab in spec if reps[lab]}
+        if got:
+            write_study_tables(got, out / name, params)
+    _grid(reps, params, out, md, trends, plt)
+    _fig06(reps, md, trends, plt, out)
+    _fig10_11(reps, md, trends, plt, out)
+    _fig14_15(reps, studies, md, trends, plt, out)
+    _numerics(reps, md, out)
+    _cost(reps, studies, md, out)
+    done = [p for ps in reps.values() for p in ps]
+    if not done:
+        print("paper_report: no complete run yet; nothing written", file=sys.stderr)
+        return 0
+    if trends:
+        tab = pd.DataFrame(trends)
+        tab.to_csv(out / "trend_table.csv", index=False)
+        md.insert(0, f"## The paper's trends\n\nEach claim is judged on a difference between two points paired by "
+                     f"packing seed: **yes** when its {CONFIDENCE:.0%} t interval lies above 0, **no** when below, "
+                     f"*not resolved* when it spans 0 (one seed gives no interval).\n\n" + md_table(tab) + "\n")
+    s0 = done[0]["summary"]
+    box = s0["scene_info"]["box_mm"]
+    length = done[0]["config"].get("fibres", {}).get("length", "?")
+    head = [f"# Paper study results (generated by `python studies/paper.py report`)\n",
+            f"Cell: {s0['n_fibres_initial']} fibres of {length} ({s0['n_beads']} segments), box "
+            f"{box[0]:.3f} x {box[1]:.3f} x {box[2]:.3f} mm, volume fraction {s0['scene_info']['volume_fraction']:.4f}, "
+            f"dt = {s0['dt_s']:.3g} s. {len(done)} complete runs. Commit {_git()}.\n"]
+    if short:
+        head.append(f"Not yet complete (seeds done/listed): {', '.join(short)}.\n")
+    (out / "RESULTS.md").write_text("\n".join(head + md) + "\n")
+    print(f"wrote {out / 'RESULTS.md'}")
     return 0
 
 

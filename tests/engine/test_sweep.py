@@ -177,6 +177,25 @@ def test_a_local_dry_run_writes_the_commands_and_runs_nothing(tmp_path, capsys):
     assert not list(out.glob("couette-*")) and not (out / "logs").exists()
 
 
+
+def test_the_first_replicate_of_every_point_runs_first_and_replicates_limits(tmp_path, capsys):
+    """A sweep stopped early holds every point once: the run order is replicate-major; and
+    --replicates N leaves the later replicates pending without counting them as failures."""
+    f = tmp_path / "tiny.toml"
+    f.write_text(TINY)
+    out = tmp_path / "out"
+    s = sw.load(f)
+    sw.assign_run_dirs(s, out)
+    assert main(["sweep", str(f), "--out", str(out), "--dry-run"]) == 0
+    order = [next(p for p in s.points if p.run_dir.name in c) for c in (out / "commands.txt").read_text().splitlines()]
+    assert [p.replicate for p in order] == [0, 0, 1, 1]
+    assert [p.label for p in order[:2]] == [p.label for p in order[2:]]
+    assert main(["sweep", str(f), "--out", str(out), "--dry-run", "--replicates", "1"]) == 0
+    lines = (out / "commands.txt").read_text().splitlines()
+    assert len(lines) == 2 and all(any(p.run_dir.name in c for p in s.points if p.replicate == 0) for c in lines)
+    assert "(replicates 0-0 only)" in capsys.readouterr().out
+    assert main(["sweep", str(f), "--out", str(out), "--replicates", "0"]) == 2
+
 @pytest.mark.skipif(not MPIRUN.exists() and not shutil.which("mpirun"), reason="no mpirun")
 def test_ranks_per_point_run_under_mpirun(tmp_path):
     f = tmp_path / "one.toml"

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from fibrelammps.config import resolve
+from fibrelammps.config import parse_set, resolve
 from fibrelammps.engine import scene_model
 from fibrelammps.scenes.couette import cell_box, volume_fraction
 
@@ -45,7 +45,13 @@ def test_point_resolves_to_the_paper_cell(study, label, overrides):
     assert box[0] == pytest.approx(3.0, rel=2e-3) and box[1] == pytest.approx(box[2])
     # the paper's cross-section (0.54 L), not a pencil; A in mN; the step within the limits
     assert box[1] == pytest.approx(1.34, rel=0.01) and v["fibres.count"] == 1000
-    assert model.dt <= 0.5 * min(model.timestep.limits.values()) * (1 + 1e-9)
+    if v["numerics.integrator"] == "implicit":
+        # the step validated against a 6e-5 s reference on this cell (runs/paper/adaptive_step),
+        # which needs both of the adaptive rules
+        assert model.dt <= 2.4e-4 * (1 + 1e-9)
+        assert v["numerics.break_substeps"] == "auto" and v["numerics.step_displacement"] == "auto"
+    else:
+        assert model.dt <= 0.5 * min(model.timestep.limits.values()) * (1 + 1e-9)
     if "contact.A" in overrides:
         assert overrides["contact.A"].endswith(" mN")
     if "flow.ramp_time" in overrides:
@@ -59,31 +65,51 @@ def test_the_studies_are_the_sweep_files():
 
     assert set(mod.STUDIES) == set(mod.STUDY_FILES)
     grid = load(mod.STUDY_FILES["fig07_08_grid"])
-    assert grid.base == "../paper_scaled.toml" and len(grid.points) == 9 and grid.replicates == 1
-    # one packing for every point: the base config's seed
-    assert {p.cfg.values["run.seed"] for p in grid.points} == {12345}
+    assert grid.base == "../paper_scaled.toml" and len(grid.points) == 27 and grid.replicates == 3
+    # the points of one replicate share their packing; three different packings
+    seeds = {r: {p.cfg.values["run.seed"] for p in grid.points if p.replicate == r} for r in range(3)}
+    assert all(len(s) == 1 for s in seeds.values()) and len(set.union(*seeds.values())) == 3
+    # the implicit engine for 5 s, and the paper's centre point first
+    assert {p.cfg.values["numerics.integrator"] for p in grid.points} == {"implicit"}
+    assert {p.cfg.values["run.duration"].to("s").magnitude for p in grid.points} == {5.0}
+    assert grid.points[0].label == "rc200_A500"
 
 
 def test_run_and_report_through_the_sweep_on_a_shrunken_cell(tmp_path):
-    """The Table 2 grid and Fig. 6 on a 40-fibre cell for 1 ms: the study runs through the sweep
-    (hash-named run directories, sweep.json) and the report reads them by label."""
+    """The Table 2 grid (two of its three packing seeds) and Fig. 6 on a 40-fibre cell for 1 ms:
+    the study runs through the sweep (hash-named run directories, sweep.json), the report finds
+    them from the sweep files, and its tables are the runs' own numbers."""
     import json
 
     mod = _studies()
     shrink = ["fibres.count=40", "fibres.length=0.3 mm", "run.duration=0.001 s", "run.output_interval=0.0005 s"]
+    sets = [a for s in shrink for a in ("--set", s)]
     argv = ["--work", str(tmp_path / "work"), "--out", str(tmp_path / "out")]
-    assert mod.main(argv + ["run", "fig07_08_grid", "fig06_empirical_A", *[a for s in shrink for a in ("--set", s)]]) == 0
+    assert mod.main(argv + ["run", "fig07_08_grid", "fig06_empirical_A", "--replicates", "2", *sets]) == 0
     man = json.loads((tmp_path / "work" / "fig07_08_grid" / "sweep.json").read_text())
-    assert sorted(p["label"] for p in man["points"]) == sorted(f"rc{rc}_A{a}" for rc in (200, 250, 300) for a in (250, 500, 750))
-    assert all(p["run_dir"].startswith("couette-") and p["status"] == "complete" for p in man["points"])
-    dirs = mod.run_dirs(tmp_path / "work")
-    assert set(dirs) == {p["label"] for p in man["points"]} | {"rc200_A1665"}
-    assert mod.main(argv + ["report"]) == 0
+    grid_labels = sorted(f"rc{rc}_A{a}" for rc in (200, 250, 300) for a in (250, 500, 750))
+    assert sorted({p["label"] for p in man["points"]}) == grid_labels
+    done = [p for p in man["points"] if p["status"] == "complete"]
+    # the first two replicates ran, the third waits
+    assert sorted(p["label"] for p in done) == sorted(grid_labels * 2)
+    assert all(p["run_dir"].startswith("couette-") for p in done)
+    dirs = mod.run_dirs(tmp_path / "work", parse_set(shrink))
+    assert {len(dirs[lab]) for lab in grid_labels} == {3} and len(dirs["rc200_A1665"]) == 1
+    assert mod.main(argv + ["report", *sets]) == 0
     results = (tmp_path / "out" / "RESULTS.md").read_text()
-    assert "## Fig. 7/8" in results and "## Fig. 6" in results and "40 fibres" in results
+    assert "## Figs. 7/8" in results and "## Fig. 6" in results and "40 fibres of 0.3 mm" in results
+    assert "(n = 2)" in results and "The paper's trends" in results
     trend = pd.read_csv(tmp_path / "out" / "fig07_08_grid" / "trend_table.csv")
-    assert len(trend) == 9 and {"critical_radius_um", "A_mN", "breaks_total"} <= set(trend.columns)
+    assert len(trend) == 18 and {"critical_radius_um", "A_mN", "replicate", "seed", "breaks_total"} <= set(trend.columns)
     # the report's numbers are the runs' own
     for row in trend.itertuples():
-        d = dirs[f"rc{row.critical_radius_um}_A{row.A_mN}"]
+        d = dirs[f"rc{row.critical_radius_um}_A{row.A_mN}"][row.replicate]
         assert row.breaks_total == json.loads((d / "summary.json").read_text())["n_breaks"]
+    # orientation derived from each dump, kept beside it; a trace-1 tensor
+    state = pd.read_csv(tmp_path / "out" / "fig07_08_grid" / "state.csv")
+    assert len(state.groupby(["point", "replicate"])) == 18
+    assert np.allclose(state.a_xx + state.a_yy + state.a_zz, 1.0, atol=1e-4)
+    assert (state.contacts_per_fibre >= 0).all()
+    assert all((d[r] / "orientation.csv").exists() for lab, d in dirs.items() if lab in grid_labels for r in (0, 1))
+    trends = pd.read_csv(tmp_path / "out" / "trend_table.csv")
+    assert any(trends["paper's claim"].str.startswith("larger R_c breaks faster"))

@@ -1,0 +1,72 @@
+"""The paper study's statistics (studies/paper_stats.py): t intervals, paired verdicts, bands."""
+
+import importlib
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def ps():
+    sys.path.insert(0, str(ROOT / "studies"))
+    return importlib.import_module("paper_stats")
+
+
+def test_interval_matches_the_t_table(ps):
+    # t_{0.975} with 2 and 4 degrees of freedom from a printed table: 4.303, 2.776
+    e = ps.estimate([1.0, 2.0, 3.0])
+    assert e.mean == 2.0 and e.sd == pytest.approx(1.0) and e.n == 3
+    assert e.half == pytest.approx(4.303 / math.sqrt(3), rel=1e-3)
+    e5 = ps.estimate([2.0, 4.0, 4.0, 4.0, 6.0])
+    assert e5.half == pytest.approx(2.776 * math.sqrt(2.0) / math.sqrt(5), rel=1e-3)
+    assert ps.estimate([7.0]).n == 1 and math.isnan(ps.estimate([7.0]).half)
+    assert ps.estimate([]).n == 0 and ps.estimate([float("nan"), 1.0]).n == 1
+
+
+def test_interval_covers_the_mean_at_its_confidence(ps):
+    """Over many seeded samples of 3 normal values, the 95 % interval holds the true mean
+    in 95 % of them (binomial 3-sigma bounds over 4000 trials: 0.940-0.960)."""
+    rng = np.random.default_rng(11)
+    hits = 0
+    n = 4000
+    for _ in range(n):
+        e = ps.estimate(rng.normal(2.5, 0.3, 3))
+        hits += e.lo <= 2.5 <= e.hi
+    sigma = math.sqrt(0.95 * 0.05 / n)
+    assert abs(hits / n - 0.95) < 3 * sigma
+
+
+def test_paired_difference_uses_common_replicates_and_cancels_the_packing(ps):
+    # a shift of 0.1 on top of a packing effect of +-0.5: the pairing sees the shift, unpaired would not
+    pack = {0: 0.5, 1: -0.5, 2: 0.0, 3: 0.3}
+    a = {r: 2.0 + v + 0.1 + 0.01 * r for r, v in pack.items()}
+    b = {r: 2.0 + v for r, v in pack.items() if r != 3}
+    d = ps.paired(a, b)
+    assert d.n == 3 and d.mean == pytest.approx(0.11)
+    assert ps.verdict(d) == "**yes**"
+    assert ps.verdict(ps.paired(b, a)).startswith("**no")
+    unpaired = ps.estimate(list(a.values())[:3]).mean - ps.estimate(list(b.values())).mean
+    assert unpaired == pytest.approx(0.11)  # same mean, but its spread would hide the shift:
+    assert ps.estimate(list(a.values())).half > 0.5
+
+
+def test_verdict_without_enough_seeds(ps):
+    assert "not resolved" in ps.verdict(ps.paired({0: 1.0, 1: 2.0}, {0: 1.5, 1: 1.4}))
+    assert "1 seed" in ps.verdict(ps.paired({0: 1.0}, {0: 0.5}))
+    assert ps.verdict(ps.paired({0: 1.0}, {1: 0.5})) == "not run"
+
+
+def test_band_is_stepwise_and_ends_with_the_shortest_run(ps):
+    a = pd.DataFrame({"time_s": [0.0, 0.1, 0.2, 0.3], "Ln_mm": [2.5, 2.0, 1.8, 1.7]})
+    b = pd.DataFrame({"time_s": [0.0, 0.1, 0.2], "Ln_mm": [2.5, 2.2, 1.6]})
+    t, mean, lo, hi = ps.band([a, b], "Ln_mm")
+    assert list(t) == [0.0, 0.1, 0.2]
+    assert mean == pytest.approx([2.5, 2.1, 1.7]) and lo == pytest.approx([2.5, 2.0, 1.6]) and hi == pytest.approx([2.5, 2.2, 1.8])
+    # a record just after an output time counts from then on (piecewise constant, as lengths.csv)
+    assert ps.step_value(np.array([0.0, 0.10008]), np.array([2.5, 0.9]), [0.05, 0.1, 0.1001, 0.2]) == pytest.approx([2.5, 2.5, 0.9, 0.9])
