@@ -32,10 +32,11 @@ STUDY_FILES = {
     "fig07_08_grid": SWEEPS / "table2.toml",
     "fig06_empirical_A": SWEEPS / "fig06_empirical_A.toml",
     "fig10_11_relaxation": SWEEPS / "fig10_11_relaxation.toml",
+    "fig11_long": SWEEPS / "fig11_long.toml",
     "fig14_15_probabilistic": SWEEPS / "fig14_15_probabilistic.toml",
-    # speed against error: the study's numerics against strict ones, and a second packing seed
-    "numerics_check": SWEEPS / "numerics_check.toml",
 }
+# (speed against error of the implicit step on this cell: runs/paper/adaptive_step, step_bound,
+# solve_error, each against a 6e-5 s reference)
 
 
 def _points(path: Path) -> dict[str, dict]:

@@ -365,7 +365,8 @@ def _fig10_11(reps, md, trends, plt, out):
         _axes_lengths(axs[0])
         axs[0].set_title("Fig. 10: A = 500 mN")
         axs[0].legend(fontsize=7)
-        for ps, ls, lab in ((ramp[200], "-", "ramp"), (g(200), ":", "no ramp")):
+        for ps, ls, lab in ((reps.get("ramp_rc200_A500_150s", []), "-", "ramp, 150 s"), (ramp[200], "-", "ramp"),
+                            (g(200), ":", "no ramp")):
             _band(axs[1], ps, "Ln_mm", color="C0", ls=ls, label=f"$L_n$, {lab}")
             _band(axs[1], ps, "Lw_mm", color="C3", ls=ls, label=f"$L_w$, {lab}")
         _axes_lengths(axs[1])
@@ -378,77 +379,75 @@ def _fig10_11(reps, md, trends, plt, out):
 
 
 def _fig14_15(reps, studies, md, trends, plt, out):
-    pp = reps.get("ramp_prob_m15_A500", [])
-    if not pp:
+    """Figs. 14/15: ramp + probabilistic breakage, both readings of eq. 17; the break radii over
+    the first 60 s against eq. 17's strength distribution (the loop test's, Fig. 4)."""
+    readings = {lab: reps.get(lab, []) for lab in ("ramp_prob_m15_A500", "ramp_prob_m15_A500_per_check")}
+    readings = {lab: ps for lab, ps in readings.items() if ps}
+    if not readings:
         return
     crit = reps.get("ramp_rc200_A500", [])
     spec = studies["fig14_15_probabilistic"]["ramp_prob_m15_A500"]
     rmin, rmax, m = (float(spec["breakage.min_radius"].split()[0]), float(spec["breakage.max_radius"].split()[0]),
                      float(spec["breakage.m"]))
-    t_end = end_time(pp)
-    r = np.concatenate([p["breaks"]["radius_um"].to_numpy(float) for p in pp])
+    name = {"ramp_prob_m15_A500": "per-joint strengths", "ramp_prob_m15_A500_per_check": "per-check sampling"}
     md.append(f"## Figs. 14/15: ramp + probabilistic breakage (m = {m:g}, R between {rmin:g} and {rmax:g} um, A = 500 mN)\n")
     rows = []
-    for lab, ps in (("probabilistic, ramp", pp), ("critical 200 um, ramp", crit)):
+    for lab, ps in [*readings.items(), ("ramp_rc200_A500", crit)]:
         if ps:
-            rows.append({"case": lab, "seeds": len(ps), "breaks in 2 s": est(ps, lambda p: breaks_before(p, 2.0)).text(1),
+            t_end = end_time(ps)
+            rows.append({"case": name.get(lab, "critical 200 um, ramp"), "seeds": len(ps), "end [s]": t_end,
+                         "breaks in 2 s": est(ps, lambda p: breaks_before(p, 2.0)).text(1),
                          "Ln(2 s) [mm]": est(ps, lambda p: at(p["lengths"], 2, "Ln_mm")).text(3),
-                         "Ln(5 s) [mm]": est(ps, lambda p: at(p["lengths"], 5, "Ln_mm")).text(3),
+                         "Ln(end) [mm]": est(ps, lambda p: at(p["lengths"], t_end, "Ln_mm")).text(3),
+                         "Lw(end) [mm]": est(ps, lambda p: at(p["lengths"], t_end, "Lw_mm")).text(3),
                          "breaks total": est(ps, lambda p: len(p["breaks"])).text(1)})
     md.append(md_table(pd.DataFrame(rows)) + "\n")
-    if crit:
-        b2 = lambda ps: by_rep(ps, lambda p: breaks_before(p, 2.0))  # noqa: E731
-        trends.append(_trend_line("probabilistic breakage lowers the initial rate (Fig. 14)", paired(b2(crit), b2(pp)),
-                                  "breaks in the first 2 s, critical minus probabilistic", unit="breaks"))
-    if len(r):
-        q = np.percentile(r, [10, 50, 90])
-        md.append(f"- break radii (n = {len(r)} over {len(pp)} seeds, up to {t_end:g} s): mean {r.mean():.1f} um, "
-                  f"std {r.std(ddof=1) if len(r) > 1 else 0:.1f} um, 10/50/90 % {q[0]:.0f}/{q[1]:.0f}/{q[2]:.0f} um, "
-                  f"range {r.min():.0f}-{r.max():.0f} um\n")
     edges = np.arange(100.0, 420.0, 20.0)
-    counts, _ = np.histogram(r, edges)
     # eq. 17 strength distribution for comparison: P(bin) = F(lo) - F(hi), F = broken_fraction
     f_eq17 = (broken_fraction(edges[:-1] * 1e-3, rmin * 1e-3, rmax * 1e-3, m)
               - broken_fraction(edges[1:] * 1e-3, rmin * 1e-3, rmax * 1e-3, m))
+    hist = {"radius_lo_um": edges[:-1], "radius_hi_um": edges[1:], "eq17_strength_fraction": f_eq17}
+    radii = {}
+    for lab, ps in readings.items():
+        if crit:
+            b2 = lambda q: by_rep(q, lambda p: breaks_before(p, 2.0))  # noqa: E731
+            trends.append(_trend_line(f"probabilistic breakage lowers the initial rate (Fig. 14, {name[lab]})",
+                                      paired(b2(crit), b2(ps)), "breaks in the first 2 s, critical minus probabilistic",
+                                      unit="breaks"))
+        r = np.concatenate([p["breaks"].loc[p["breaks"]["time_s"] <= 60.0 + 1e-9, "radius_um"].to_numpy(float) for p in ps])
+        radii[lab] = r
+        counts, _ = np.histogram(r, edges)
+        hist[f"breaks_{lab}"] = counts
+        hist[f"fraction_{lab}"] = counts / max(1, len(r))
+        if len(r):
+            q = np.percentile(r, [10, 50, 90])
+            md.append(f"- {name[lab]}: break radii in the first 60 s (n = {len(r)} over {len(ps)} seeds): mean "
+                      f"{r.mean():.1f} um, std {r.std(ddof=1) if len(r) > 1 else 0:.1f} um, 10/50/90 % "
+                      f"{q[0]:.0f}/{q[1]:.0f}/{q[2]:.0f} um")
+    md.append("")
     (out / "fig14_15_probabilistic").mkdir(parents=True, exist_ok=True)
-    pd.DataFrame({"radius_lo_um": edges[:-1], "radius_hi_um": edges[1:], "breaks": counts,
-                  "fraction": counts / max(1, len(r)), "eq17_strength_fraction": f_eq17}).to_csv(
-        out / "fig14_15_probabilistic" / "break_radius_histogram.csv", index=False, float_format="%.4g")
+    pd.DataFrame(hist).to_csv(out / "fig14_15_probabilistic" / "break_radius_histogram.csv", index=False, float_format="%.4g")
     if plt:
         fig, axs = plt.subplots(1, 2, figsize=(11, 4))
-        for lab, ps, c in (("probabilistic m = 15, ramp", pp, "C0"), ("critical 200 µm, ramp", crit, "C7")):
-            _band(axs[0], ps, "Ln_mm", color=c, label=f"$L_n$, {lab}")
-            _band(axs[0], ps, "Lw_mm", color=c, ls="--", label=f"$L_w$, {lab}")
+        for (lab, ps), c in zip([*readings.items(), ("ramp_rc200_A500", crit)], ("C0", "C1", "C7")):
+            _band(axs[0], ps, "Ln_mm", color=c, label=f"$L_n$, {name.get(lab, 'critical 200 µm, ramp')}")
+            _band(axs[0], ps, "Lw_mm", color=c, ls="--", label=f"$L_w$, {name.get(lab, 'critical 200 µm, ramp')}")
         _axes_lengths(axs[0])
         axs[0].set_ylabel("fibre length [mm]")
         axs[0].set_title("Fig. 14")
-        axs[0].legend(fontsize=8)
-        axs[1].bar(edges[:-1], counts / max(1, len(r)), width=20.0, align="edge", edgecolor="k",
-                   label=f"breaks in the runs (n = {len(r)})")
-        axs[1].step(edges[:-1], f_eq17, where="post", color="C3", label="eq. 17 joint strengths")
+        axs[0].legend(fontsize=7)
+        for k, (lab, r) in enumerate(radii.items()):
+            counts, _ = np.histogram(r, edges)
+            axs[1].bar(edges[:-1] + 10.0 * k, counts / max(1, len(r)), width=10.0, align="edge", edgecolor="k",
+                       label=f"{name[lab]} (n = {len(r)})")
+        axs[1].step(edges[:-1], f_eq17, where="post", color="C3", label="eq. 17 joint strengths (loop test, Fig. 4)")
         axs[1].set_xlabel("radius of curvature at break [µm]")
         axs[1].set_ylabel("fraction of breaks per 20 µm bin [-]")
-        axs[1].set_title(f"Fig. 15: break radii, 0-{t_end:g} s")
-        axs[1].legend(fontsize=8)
+        axs[1].set_title("Fig. 15: break radii, first 60 s")
+        axs[1].legend(fontsize=7)
         fig.tight_layout()
         fig.savefig(out / "fig14_15_probabilistic" / "fig14_15.png", dpi=110)
         plt.close(fig)
-
-
-def _numerics(reps, md, out):
-    chk = {k: reps.get(f"check_{k}_rc300_A500", []) for k in ("fast", "strict", "seed2")}
-    if not (chk["fast"] and chk["strict"]):
-        return
-    md.append("## Numerics check: the study's speed choices against strict numerics (R_c = 300 um, A = 500 mN, first 1 s)\n")
-    rows = []
-    for k, lab in (("fast", "study numerics"), ("strict", "strict numerics"), ("seed2", "study numerics, other packing seed")):
-        for p in chk[k]:
-            rows.append({"case": lab, "dt_s": p["summary"]["dt_s"], "wall_s": round(p["summary"]["wall_time_s"]),
-                         "breaks_1s": breaks_before(p, 1.0), "Ln_0.5s_mm": at(p["lengths"], 0.5, "Ln_mm"),
-                         "Ln_1s_mm": at(p["lengths"], 1.0, "Ln_mm"), "Lw_1s_mm": at(p["lengths"], 1.0, "Lw_mm")})
-    md.append(md_table(pd.DataFrame(rows)) + "\n")
-    (out / "numerics_check").mkdir(parents=True, exist_ok=True)
-    pd.DataFrame(rows).to_csv(out / "numerics_check" / "speed_vs_error.csv", index=False, float_format="%.5g")
 
 
 def _cost(reps, studies, md, out):
@@ -493,7 +492,6 @@ def report(studies: dict, dirs: dict, out: Path) -> int:
     _fig06(reps, md, trends, plt, out)
     _fig10_11(reps, md, trends, plt, out)
     _fig14_15(reps, studies, md, trends, plt, out)
-    _numerics(reps, md, out)
     _cost(reps, studies, md, out)
     done = [p for ps in reps.values() for p in ps]
     if not done:
