@@ -164,7 +164,10 @@ def test_slurm_dry_run_script_array_resources_and_commands(tmp_path, capsys):
     s = sw.load(path)
     sw.assign_run_dirs(s, out)
     assert [int(i) for i, _ in rows] == list(range(12))
-    for (_, cmd), p in zip(rows, s.points):
+    # the array runs the first replicate of every point first (the file's order within)
+    order = sorted(s.points, key=lambda q: q.replicate)
+    assert len(rows) == len(order)
+    for (_, cmd), p in zip(rows, order):
         argv = shlex.split(cmd)
         assert argv[1:3] == ["-n", "4"] and argv[0].endswith("mpirun")
         assert argv[3:7] == [sys.executable, "-m", "fibrelammps.cli", "run"]
@@ -188,4 +191,4 @@ def test_paper_table2_sweep_file_is_the_3x3_grid():
     s = sw.load(ROOT / "studies" / "sweeps" / "table2.toml")
     got = {(p.overrides["breakage.critical_radius"], p.overrides["contact.A"]) for p in s.points}
     assert got == {(f"{rc} um", f"{a} mN") for rc in (200, 250, 300) for a in (250, 500, 750)}
-    assert len(s.points) == 9 and {p.cfg.values["fibres.count"] for p in s.points} == {1000}
+    assert len(s.points) == 27 and s.replicates == 3 and {p.cfg.values["fibres.count"] for p in s.points} == {1000}

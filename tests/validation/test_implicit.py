@@ -183,12 +183,14 @@ def test_a_chunk_that_stretched_a_bond_past_l_max_is_run_again(tmp_path):
     With the adaptive step the implicit fix's ``stretch retry`` has the style record the bond
     instead, reduced over the ranks, and the chunk is run again in more sub-steps. The case: the
     10x-A cell at 1e-4 s with the bound 12.7 um, which stopped at 0.03 s on a bond past l_max
-    before (measured), completes."""
+    before (measured), completes. Since the fix's end-of-step contact check, the step that
+    carried a pair into its partner (and stretched the bond at the next) is caught itself, as an
+    overlap (measured: one chunk run again for it, none for a stretch, bonds below 2 %)."""
     base = dict(contact__A="5000 mN", run__duration="0.03 s", breakage__model="critical",
                 breakage__critical_radius="200 um", run__timestep="1e-4 s", numerics__step_displacement="12.7 um",
                 **CELL, **IMPLICIT)
     sim, out, summary = run_sim(make_cfg("couette", **base), tmp_path / "r")
     assert summary["status"] == "complete" and summary["n_breaks"] > 0
-    assert summary["steps_run_again_stretched"] >= 1
-    assert summary["max_bond_strain"] < 0.25  # the chunk that stretched it was not kept
+    assert summary["steps_run_again_stretched"] + summary["steps_run_again_overlap"] >= 1
+    assert summary["max_bond_strain"] < 0.25  # the chunk that went wrong was not kept
     assert "stretch retry" in (out / "in.lammps").read_text()
