@@ -30,7 +30,7 @@ from .operations import (BREAK_COLUMNS, CONTACT_COLUMNS, LENGTH_COLUMNS, Adaptiv
                          length_averages)
 from .plugins import load_commands
 from .resources import check_resources
-from .rundir import RunDir, default_run_dir, now_iso, provenance, write_atomic, write_json
+from .rundir import RunDir, default_run_dir, git_commit, now_iso, provenance, write_atomic, write_json
 from .scenes import SCENES
 from .scenes.base import Topology
 from .signals import SignalCatcher
@@ -108,6 +108,7 @@ class Simulation:
         self.step_before = 0  # the step the current chunk started from
         self._rate_now = m.phases()[0]["rate"]
         self.started = None
+        self.commits: list = []  # the code's git commit in each session of the run
         self.operations = self._scene_operations(rng, strengths, progress) + list(operations)
         self.operations.sort(key=lambda op: op.order)  # stable: equal orders keep their order
         names = [op.name for op in self.operations]
@@ -271,12 +272,14 @@ class Simulation:
             lock.wait_ready()
         found = ckpt.find(self.rundir.path) if self.resume else None
         self.started = now_iso()
+        commit_now = git_commit()  # the code of this session (provenance: one per session)
         folder = self.rundir.create(fresh=found is None)
         lock.mark_ready()
         if found is not None:
             self._restore(ckpt.load(found))
         else:
             self.write_inputs(folder)
+        self.commits = [*self.commits, commit_now]
         for w in self.messages if found is None else self.model.timestep.warnings:
             warnings.warn(w, stacklevel=3)
         status = "failed"
@@ -493,6 +496,7 @@ class Simulation:
             "deform_start": self._deform_start,
             "wall_s": self._wall_before + time.perf_counter() - self._t_session,
             "started": self.started,
+            "commits": list(self.commits),
             "messages": list(self.messages),
             "warned": sorted(self.warned),
             "resumed_at": list(self.resumed_at),
@@ -521,6 +525,7 @@ class Simulation:
             raise ConfigError(f"{self.rundir.path}: its checkpoint was written with another config; resume it with "
                               f"'fibrelammps resume {self.rundir.final}' or start again with --force")
         self.started = state["started"]
+        self.commits = list(state.get("commits", []))  # (older checkpoints lack it)
         self.step = int(state["step"])
         self.phase = int(state["phase"])
         self._deform_start = int(state.get("deform_start", self.model.phases()[self.phase]["start"]))
@@ -578,4 +583,5 @@ class Simulation:
         version = None
         if self.lmp is not None:
             version = str(self.lmp.version())
-        write_json(folder / "provenance.json", provenance(self.cfg, m, version, self.started, now_iso(), status))
+        write_json(folder / "provenance.json", provenance(self.cfg, m, version, self.started, now_iso(), status,
+                                                             self.commits))

@@ -86,12 +86,17 @@ def versions() -> dict:
     return out
 
 
-def provenance(cfg, model, lammps_version: str | None, started: str, ended: str | None, status: str) -> dict:
+def provenance(cfg, model, lammps_version: str | None, started: str, ended: str | None, status: str,
+               commits: list | None = None) -> dict:
+    """What a run ran with. ``commits``: the code's git commit in each session of the run (the
+    first started it; a resumed run adds one per session), else the commit now."""
+    commits = list(commits) if commits else [git_commit()]
     return {
         "package": "fibrelammps",
         "versions": versions(),
         "lammps_version": lammps_version,
-        "git_commit": git_commit(),
+        "git_commit": commits[0],
+        "git_commit_by_session": commits,
         "command": sys.argv,
         "host": platform.node(),
         "seed": cfg.values["run.seed"],

@@ -133,6 +133,10 @@ def test_killed_runs_resume_to_the_uninterrupted_result(tmp_path):
     _same_outputs(ref, out)  # byte for byte: no row lost or doubled, the same trajectory
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "complete" and summary["resumed_at_steps"]
+    # provenance names the code of every session: the one that started it first
+    prov = json.loads((out / "provenance.json").read_text())
+    assert len(prov["git_commit_by_session"]) == len(summary["resumed_at_steps"]) + 1
+    assert prov["git_commit"] == prov["git_commit_by_session"][0]
     assert not (out / "checkpoint").exists() and not partial_dir(out).exists()
     assert not (tmp_path / f".{out.name}.lock").exists()
 
