@@ -55,8 +55,13 @@ def load_replicates(dirs: list[Path] | Path | None) -> list[dict]:
 def orientation(rep: dict) -> pd.DataFrame | None:
     """The run's per-segment orientation tensor over time (``orientation.csv``, columns
     ``time_s, a_xx ... a_yz``), derived from its dump the first time and kept beside it, as the
-    dump itself is not committed."""
-    d = rep["dir"]
+    dump itself is not committed. Read once per report (kept in ``rep``)."""
+    if "orientation" not in rep:
+        rep["orientation"] = _orientation_table(rep["dir"])
+    return rep["orientation"]
+
+
+def _orientation_table(d: Path) -> pd.DataFrame | None:
     f = d / "orientation.csv"
     if f.exists():
         return pd.read_csv(f)
@@ -437,8 +442,7 @@ def _fig14_15(reps, studies, md, trends, plt, out):
         axs[0].set_title("Fig. 14")
         axs[0].legend(fontsize=7)
         for k, (lab, r) in enumerate(radii.items()):
-            counts, _ = np.histogram(r, edges)
-            axs[1].bar(edges[:-1] + 10.0 * k, counts / max(1, len(r)), width=10.0, align="edge", edgecolor="k",
+            axs[1].bar(edges[:-1] + 10.0 * k, hist[f"fraction_{lab}"], width=10.0, align="edge", edgecolor="k",
                        label=f"{name[lab]} (n = {len(r)})")
         axs[1].step(edges[:-1], f_eq17, where="post", color="C3", label="eq. 17 joint strengths (loop test, Fig. 4)")
         axs[1].set_xlabel("radius of curvature at break [µm]")
