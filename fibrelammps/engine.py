@@ -25,9 +25,9 @@ from .diagnosis import SimulationUnstable, diagnose
 from .lock import RunLock
 from .model import Model, build_model
 from .operations import (BREAK_COLUMNS, CONTACT_COLUMNS, LENGTH_COLUMNS, AdaptiveStep, BreakageCheck, BreaksWriter,
-                         CheckpointWriter, ContactCensus, Context, DumpFile, LengthsWriter, Operation, ProgressBar,
-                         ImplicitSolverStats, PythonRotationalFriction, RunInterrupted, StabilityCheck,
-                         length_averages)
+                         CheckpointWriter, ContactCensus, Context, DumpFile, LengthsWriter, Operation,
+                         OrientationWriter, ProgressBar, ImplicitSolverStats, PythonRotationalFriction, RunInterrupted,
+                         StabilityCheck, length_averages)
 from .plugins import load_commands
 from .resources import check_resources
 from .rundir import RunDir, default_run_dir, git_commit, now_iso, provenance, write_atomic, write_json
@@ -117,7 +117,8 @@ class Simulation:
 
     def _scene_operations(self, rng, strengths, progress) -> list[Operation]:
         m = self.model
-        ops: list[Operation] = [StabilityCheck(), DumpFile(), LengthsWriter(m.output_every)]
+        ops: list[Operation] = [StabilityCheck(), DumpFile(), LengthsWriter(m.output_every),
+                                OrientationWriter(m.output_every)]
         if m.extras.get("integrator") == "implicit":
             ops.append(ImplicitSolverStats())
         if self.rotfric_kind == "python":
@@ -277,6 +278,8 @@ class Simulation:
         lock.mark_ready()
         if found is not None:
             self._restore(ckpt.load(found))
+            if not (folder / "topology.data").exists():  # a checkpoint carried here without the run's bulk
+                self.write_inputs(folder)
         else:
             self.write_inputs(folder)
         self.commits = [*self.commits, commit_now]

@@ -141,3 +141,49 @@ class RunLock:
                 and f"{self._holder()[0]} {self._holder()[1]}" == self.owner:
             self.path.unlink(missing_ok=True)
         self.held = False
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(stat.parent.name))
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
+def _is_run_process(pid: int) -> bool:
+    """A ``python -m fibrelammps.cli`` or ``fibrelammps`` process (not the launcher above it)."""
+    try:
+        argv = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+    except OSError:
+        return False
+    return "fibrelammps.cli" in argv or any(Path(a).name == "fibrelammps" for a in argv[:2])
+
+
+def signal_holder(run_dir: Path, sig: int) -> list[int]:
+    """Send ``sig`` once to the job that holds a run directory's lock on this host: the run
+    process itself, or under mpirun each of its ranks (the lock names their launcher, which
+    would end the ranks without their checkpoint). Returns the pids signalled (none when the
+    lock is free, stale or held on another host)."""
+    holder = RunLock(run_dir)._holder()
+    if holder is None or holder[0] != socket.gethostname() or not _alive(holder[1]):
+        return []
+    pid = holder[1]
+    targets = [pid] if _is_run_process(pid) else [c for c in _children(pid) if _is_run_process(c)]
+    sent = []
+    for t in targets:
+        try:
+            os.kill(t, sig)
+            sent.append(t)
+        except ProcessLookupError:
+            pass
+    return sent
+
+
+def held(run_dir: Path) -> bool:
+    """Whether a live job holds the run directory's lock (one held on another host counts)."""
+    holder = RunLock(run_dir)._holder()
+    return holder is not None and (holder[0] != socket.gethostname() or _alive(holder[1]))

@@ -14,14 +14,19 @@ import sys
 from pathlib import Path
 
 from . import __version__
+from . import checkpoint as ckpt
 from .units import MODEL_UNITS
 
 #: units of every file in a run directory
 FILE_UNITS = {
     "topology.data": "LAMMPS data file (atom_style molecular; molecule id = fibre id): lengths mm, masses g",
-    "traj.lammpsdump": "columns id mol type xu yu zu; unwrapped coordinates mm; box mm (triclinic); 'time' = step*dt s",
+    "traj.lammpsdump": ("columns id mol type xu yu zu i_frag; unwrapped coordinates mm; box mm (triclinic); 'time' = "
+                        "step*dt s; a run resumed where its dump was absent writes its frames from the resume on "
+                        "(summary.json: dump_starts_s)"),
     "log.lammps": "thermo: time s, c_maxbond (longest bond) mm",
     "lengths.csv": "time_s (s), n_fibres (count), Ln_mm and Lw_mm (number- and weight-average length, mm)",
+    "orientation.csv": ("time_s (s); a_xx ... a_yz: per-segment orientation tensor <p_i p_j> over the bonds "
+                        "(length-weighted, trace 1; x flow, y gradient, z vorticity), dimensionless"),
     "contacts.csv": ("time_s (s); min_between_D, min_image_D: closest centre lines between bodies and to a body's "
                      "own periodic image, in units of the fibre diameter D; n_pairs_below_0.9D, n_pairs_below_0.5D, "
                      "n_contacts (segment pairs within the cutoff): counts; max_pair_force_uN (uN); "
@@ -186,3 +191,22 @@ def is_complete(path: Path) -> bool:
         return json.loads((Path(path) / "summary.json").read_text()).get("status") == "complete"
     except (OSError, ValueError):
         return False
+
+
+#: what a run directory can be continued without: rewritten (topology.data), begun again at
+#: the resume (traj.lammpsdump) or appended to (log.lammps)
+BULK = ("traj.lammpsdump", "topology.data", "log.lammps")
+
+
+def carry_files(partial: Path) -> list[Path]:
+    """The files an interrupted run needs to be continued elsewhere (another machine, a clean
+    checkout): its last complete checkpoint and the small tables, without :data:`BULK`.
+
+    Raises ValueError when ``partial`` has no complete checkpoint.
+    """
+    partial = Path(partial)
+    point = ckpt.find(partial)
+    if point is None:
+        raise ValueError(f"{partial}: no complete checkpoint to carry")
+    files = [f for f in sorted(partial.iterdir()) if f.is_file() and f.name not in BULK]
+    return files + sorted(f for f in point.iterdir() if f.is_file())

@@ -44,6 +44,7 @@ class PointJob:
 
     argv: list
     log: str
+    run_dir: str = ""  # the point's run directory (whose lock names the job to signal)
 
     def __call__(self) -> int:
         Path(self.log).parent.mkdir(parents=True, exist_ok=True)
@@ -56,33 +57,90 @@ class PointJob:
 
 
 def make_jobs(todo: list, configs: dict, root: Path, ranks: int, launcher: str | None) -> list[PointJob]:
-    return [PointJob(point_command(configs[p.name], p.run_dir, ranks, launcher), str(root / "logs" / f"{p.name}.log"))
-            for p in todo]
+    return [PointJob(point_command(configs[p.name], p.run_dir, ranks, launcher), str(root / "logs" / f"{p.name}.log"),
+                     str(p.run_dir)) for p in todo]
+
+
+class SweepStopped(Exception):
+    """The local sweep was asked to stop (SIGTERM): its running points checkpointed and stopped."""
+
+    def __init__(self, signum: int):
+        super().__init__(f"stopped by signal {signum}")
+        self.signum = signum
+
+
+def _pid_file(root: Path) -> Path:
+    return Path(root) / ".sweep.pid"
+
+
+def sweep_process(root: Path) -> int | None:
+    """The pid of a local sweep running in ``root`` on this host (None when there is none)."""
+    import socket
+
+    from .lock import _alive
+
+    try:
+        host, pid = _pid_file(root).read_text().split()[:2]
+    except (OSError, ValueError):
+        return None
+    return int(pid) if host == socket.gethostname() and _alive(int(pid)) else None
 
 
 def run_local(jobs: list[PointJob], root: Path, parallel: int, timeout_min: float, say=print) -> list[int]:
-    """Run the jobs with submitit's local executor, ``parallel`` at a time; their exit statuses."""
+    """Run the jobs with submitit's local executor, ``parallel`` at a time; their exit statuses.
+
+    SIGTERM to the sweep (``.sweep.pid`` in ``root`` names it) starts no further point and
+    passes the signal on, once, to each running point, which writes its checkpoint and stops;
+    then :class:`SweepStopped` is raised. (Ctrl-C reaches the points from the terminal itself.)
+    """
+    import signal
+    import socket
+    import threading
+
     import submitit
+
+    from .lock import signal_holder
 
     ex = submitit.LocalExecutor(folder=root / "submitit")
     ex.update_parameters(timeout_min=timeout_min)
     status: list[int | None] = [None] * len(jobs)
     waiting = list(range(len(jobs)))
     running: dict = {}
-    while waiting or running:
-        while waiting and len(running) < parallel:
-            i = waiting.pop(0)
-            running[i] = ex.submit(jobs[i])
-        time.sleep(0.05)
-        for i, job in list(running.items()):
-            if job.done():
-                try:
-                    status[i] = int(job.result())
-                except Exception as exc:  # the job process itself died (killed, timed out)
-                    say(f"job {i}: {type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}")
-                    status[i] = -1
-                del running[i]
-                say(f"  {Path(jobs[i].log).stem}: exit {status[i]}")
+    caught: list[int] = []
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGTERM, lambda signum, frame: caught.append(signum)) if main else None
+    pid_file = _pid_file(root)
+    pid_file.write_text(f"{socket.gethostname()} {os.getpid()}\n")
+    forwarded: set = set()
+    try:
+        while waiting or running:
+            if caught:
+                waiting = []
+                for i in running:
+                    if i not in forwarded and jobs[i].run_dir:
+                        # the point may not hold its lock yet (starting): try again next pass
+                        if signal_holder(Path(jobs[i].run_dir), signal.SIGTERM):
+                            forwarded.add(i)
+            while waiting and len(running) < parallel:
+                i = waiting.pop(0)
+                running[i] = ex.submit(jobs[i])
+            time.sleep(0.05)
+            for i, job in list(running.items()):
+                if job.done():
+                    try:
+                        status[i] = int(job.result())
+                    except Exception as exc:  # the job process itself died (killed, timed out)
+                        say(f"job {i}: {type(exc).__name__}: "
+                            f"{str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}")
+                        status[i] = -1
+                    del running[i]
+                    say(f"  {Path(jobs[i].log).stem}: exit {status[i]}")
+    finally:
+        pid_file.unlink(missing_ok=True)
+        if main:
+            signal.signal(signal.SIGTERM, old)
+    if caught:
+        raise SweepStopped(caught[0])
     return status
 
 
@@ -193,6 +251,11 @@ def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str
                 sw.write_manifest(sweep, root)
                 say(f"interrupted: run 'fibrelammps sweep {sweep_file}' again to continue")
                 return 130
+            except SweepStopped as exc:
+                sw.write_manifest(sweep, root)
+                say(f"{exc}: the running points wrote their checkpoints; run 'fibrelammps sweep {sweep_file}' "
+                    f"again to continue")
+                return 128 + exc.signum
             extra["last_invocation"] = {"executor": "local", "jobs": jobs, "ranks": ranks, "runs": len(pjobs),
                                         "wall_s": round(time.time() - t0, 3),
                                         "exit_statuses": dict(zip((p.name for p in todo), statuses))}

@@ -3,6 +3,7 @@ paper's own shear cell (1000 fibres of 2.5 mm; A read in mN, README "The A scale
 
     python studies/paper.py run [STUDY ...] [--jobs 2] [--set KEY=VALUE]   # simulate (skips complete points)
     python studies/paper.py report                                         # tables and plots in runs/paper/
+    python studies/paper.py park --stage                                   # a session's end: stop, stage checkpoints
 
 Each study is a sweep file in ``studies/sweeps/`` (Table 2 is ``table2.toml``) over
 ``studies/paper_scaled.toml``, run by ``fibrelammps sweep`` into ``runs/paper/work/<study>/``
@@ -10,8 +11,12 @@ Each study is a sweep file in ``studies/sweeps/`` (Table 2 is ``table2.toml``) o
 ``--set`` shrinks every point (a test's small cell; ``report`` needs the same ``--set`` to find
 them), ``--replicates N`` runs only the first N packing seeds, ``--executor slurm`` and the
 other sweep options pass through. ``report`` reads the run directories' ``lengths.csv``,
-``breaks.csv``, ``contacts.csv`` and ``summary.json``, and derives ``orientation.csv`` from a
-run's dump the first time (the dump is not committed; the small tables are).
+``breaks.csv``, ``contacts.csv``, ``orientation.csv`` (written by the run; derived from the dump
+for runs older than that) and ``summary.json``: the dump is not committed, the small tables are.
+``park`` stops the runs at a session's end (SIGTERM to the sweep, which passes it on once to
+each running point: each writes a checkpoint) and stages every interrupted run's checkpoint
+and small tables, so that ``run`` on a clean checkout elsewhere continues them; the dump then
+begins again at the resume (``summary.json``'s ``dump_starts_s``).
 """
 
 from __future__ import annotations
@@ -82,12 +87,81 @@ def cmd_run(args) -> int:
     failed = 0
     try:
         for n in names:
-            failed += execute(STUDY_FILES[n], out=args.work / n, executor=args.executor, jobs=args.jobs,
-                              ranks=args.ranks, sets=parse_set(args.set), replicates=args.replicates)
+            rc = execute(STUDY_FILES[n], out=args.work / n, executor=args.executor, jobs=args.jobs,
+                         ranks=args.ranks, sets=parse_set(args.set), replicates=args.replicates)
+            if rc >= 128:  # stopped (park, Ctrl-C): the next study does not start
+                return rc
+            failed += rc
     except ConfigError as exc:
         print(f"paper.py: error: {exc}", file=sys.stderr)
         return 2
     return 1 if failed else 0
+
+
+def _shown(path: Path) -> str:
+    """A path relative to the repository when it lies inside it."""
+    path = Path(path).absolute()
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+
+
+def cmd_park(args) -> int:
+    """Stop the studies running here, each run with a checkpoint, and name (or stage) what a
+    commit must carry for another machine to continue them: every interrupted run's
+    checkpoint and small tables (``fibrelammps.rundir.carry_files``; not the dump)."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    from fibrelammps import checkpoint as ckpt
+    from fibrelammps.lock import held, signal_holder
+    from fibrelammps.rundir import carry_files
+    from fibrelammps.sweep_exec import sweep_process
+
+    roots = [args.work / n for n in STUDIES if (args.work / n).is_dir()]
+
+    def locked_runs():  # run directories whose lock a live job holds
+        return [d for r in roots for f in r.glob(".*.lock") if held(d := f.with_name(f.name[1:-len(".lock")]))]
+
+    swept = set()
+    for r in roots:
+        pid = sweep_process(r)
+        if pid is not None:  # the sweep passes the signal on to its running points, once
+            os.kill(pid, signal.SIGTERM)
+            swept.add(r)
+            print(f"asked the sweep in {r.name} (pid {pid}) to stop")
+    for run_dir in locked_runs():  # runs without a sweep above them (a second signal would kill)
+        if run_dir.parent not in swept and signal_holder(run_dir, signal.SIGTERM):
+            print(f"asked the run {run_dir.name} to stop")
+    deadline = time.monotonic() + args.wait
+    while (locked_runs() or any(sweep_process(r) is not None for r in swept)) and time.monotonic() < deadline:
+        time.sleep(1.0)
+    while locked_runs() and time.monotonic() < deadline:
+        time.sleep(1.0)
+    still = [d.name for d in locked_runs()]
+    if still:
+        print(f"paper.py: error: still running after {args.wait:g} s: {', '.join(still)}", file=sys.stderr)
+        return 1
+    carry = []
+    for part in sorted(p for r in roots for p in r.glob(".*.partial")):
+        try:
+            files = carry_files(part)
+        except ValueError as exc:
+            print(f"  {exc} (not carried: it starts again)")
+            continue
+        print(f"  {_shown(part)}: checkpoint at t = {ckpt.info(ckpt.find(part)).get('time_s', 0):.4g} s, "
+              f"{sum(f.stat().st_size for f in files) / 1e6:.1f} MB in {len(files)} files")
+        carry += files
+    if not carry:
+        print("nothing to carry: no interrupted run")
+        return 0
+    rel = [_shown(f) for f in carry]
+    if args.stage:
+        subprocess.run(["git", "add", "-f", "--", *rel], cwd=ROOT, check=True)
+        print(f"staged {len(rel)} files (git add -f): commit them; 'paper.py run' continues the runs from there")
+    else:
+        print("to carry them: git add -f -- " + " ".join(rel))
+    return 0
 
 
 def main(argv=None) -> int:
@@ -104,6 +178,10 @@ def main(argv=None) -> int:
     r.add_argument("--replicates", type=int, default=None, metavar="N",
                    help="run only the first N packing seeds of each point (default: all the sweep file lists)")
     r.set_defaults(func=cmd_run)
+    pk = sub.add_parser("park", help="stop the running studies with checkpoints and stage what a commit carries")
+    pk.add_argument("--stage", action="store_true", help="git add -f the interrupted runs' carry files")
+    pk.add_argument("--wait", type=float, default=900.0, help="seconds to wait for the runs to stop (default 900)")
+    pk.set_defaults(func=cmd_park)
     rep = sub.add_parser("report", help="tables and plots from the run directories")
     rep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="the overrides the runs were made with (run --set), to find their directories")

@@ -54,8 +54,9 @@ def load_replicates(dirs: list[Path] | Path | None) -> list[dict]:
 
 def orientation(rep: dict) -> pd.DataFrame | None:
     """The run's per-segment orientation tensor over time (``orientation.csv``, columns
-    ``time_s, a_xx ... a_yz``), derived from its dump the first time and kept beside it, as the
-    dump itself is not committed. Read once per report (kept in ``rep``)."""
+    ``time_s, a_xx ... a_yz``): the run writes it; for a run older than that it is derived from
+    the dump the first time and kept beside it (the dump is not committed). Read once per
+    report (kept in ``rep``)."""
     if "orientation" not in rep:
         rep["orientation"] = _orientation_table(rep["dir"])
     return rep["orientation"]

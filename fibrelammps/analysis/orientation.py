@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..physics.hydro import minimum_image
+from ..physics.geometry import bond_orientation_tensor
 from .universe import FibreFrames
 
 
@@ -63,11 +63,8 @@ class OrientationTensor(FibreFrames):
         bonds = self._bonds(labels)
         if not len(bonds):
             return
-        x = self._positions()
-        vec = minimum_image(x[bonds[:, 1]] - x[bonds[:, 0]], self._box())
-        p = vec / np.linalg.norm(vec, axis=1, keepdims=True)
-        self.results.tensor[i] = p.T @ p / len(p)
-        self.results.n_bonds[i] = len(p)
+        self.results.tensor[i], vec = bond_orientation_tensor(self._positions(), bonds, self._box())
+        self.results.n_bonds[i] = len(vec)
         # end-to-end = sum of the fragment's (unwrapped) bonds
         _, which = np.unique(labels[bonds[:, 0]], return_inverse=True)
         e = np.zeros((which.max() + 1, 3))

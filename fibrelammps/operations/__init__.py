@@ -9,9 +9,10 @@ from .progress import ProgressBar
 from .rotfric import PythonRotationalFriction
 from .solver import ImplicitSolverStats
 from .stability import StabilityCheck
-from .writers import (BREAK_COLUMNS, CONTACT_COLUMNS, LENGTH_COLUMNS, BreaksWriter, ContactCensus, DumpFile,
-                      LengthsWriter, length_averages)
+from .writers import (BREAK_COLUMNS, CONTACT_COLUMNS, LENGTH_COLUMNS, ORIENTATION_COLUMNS, BreaksWriter,
+                      ContactCensus, DumpFile, LengthsWriter, OrientationWriter, length_averages)
 
 __all__ = ["AdaptiveStep", "Context", "Operation", "BreakageCheck", "CheckpointWriter", "RunInterrupted", "ProgressBar",
-           "PythonRotationalFriction", "ImplicitSolverStats", "StabilityCheck", "BreaksWriter", "ContactCensus", "DumpFile", "LengthsWriter",
-           "length_averages", "LENGTH_COLUMNS", "BREAK_COLUMNS", "CONTACT_COLUMNS"]
+           "PythonRotationalFriction", "ImplicitSolverStats", "StabilityCheck", "BreaksWriter", "ContactCensus",
+           "DumpFile", "LengthsWriter", "OrientationWriter", "length_averages", "LENGTH_COLUMNS", "BREAK_COLUMNS",
+           "CONTACT_COLUMNS", "ORIENTATION_COLUMNS"]

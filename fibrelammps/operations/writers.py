@@ -1,4 +1,4 @@
-"""Writers: lengths.csv, breaks.csv, contacts.csv and the position in LAMMPS' dump."""
+"""Writers: lengths.csv, orientation.csv, breaks.csv, contacts.csv and the position in LAMMPS' dump."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ from .base import Context, Operation
 from .files import CsvFile, cut_back
 
 LENGTH_COLUMNS = ("time_s", "n_fibres", "Ln_mm", "Lw_mm")
+ORIENTATION_COLUMNS = ("time_s", "a_xx", "a_yy", "a_zz", "a_xy", "a_xz", "a_yz")
 BREAK_COLUMNS = ("time_s", "fibre", "atom_a", "atom_b", "joint_atom", "radius_um")
 CONTACT_COLUMNS = ("time_s", "min_between_D", "min_image_D", "n_pairs_below_0.9D", "n_pairs_below_0.5D",
                    "n_contacts", "max_pair_force_uN", "contact_dt_limit_s")
@@ -59,6 +60,36 @@ class LengthsWriter(_FileOperation):
         sim = ctx.sim
         n, ln, lw = length_averages(sim.system.current().fragment_lengths(sim.model.segment_length))
         self.file.write(f"{ctx.t:.10g},{n},{ln:.10g},{lw:.10g}")
+
+
+class OrientationWriter(_FileOperation):
+    """orientation.csv: the per-segment (length-weighted) orientation tensor a_ij at every output.
+
+    Written during the run so that alignment over time does not need the dump, which a long
+    run's resume on another machine may not have (and which studies do not commit).
+    """
+
+    name = "orientation"
+    order = 41
+
+    _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+
+    def __init__(self, every: int):
+        self.every = every
+        self.file = CsvFile("orientation.csv", ORIENTATION_COLUMNS)
+
+    def start(self, sim, resumed: bool) -> None:
+        if not resumed:
+            self(Context(sim, 0))
+
+    def __call__(self, ctx: Context) -> None:
+        from ..physics.geometry import bond_orientation_tensor
+
+        x = ctx.x  # collective: before the rank test
+        if not ctx.root:
+            return
+        a, _ = bond_orientation_tensor(x, ctx.sim.system.bonds, ctx.sim.system.box())
+        self.file.write(f"{ctx.t:.10g}," + ",".join(f"{a[j, k]:.8g}" for j, k in self._PAIRS))
 
 
 class BreaksWriter(_FileOperation):
@@ -159,7 +190,9 @@ class DumpFile(Operation):
     """Keeps the byte position of LAMMPS' trajectory dump, so that a resumed run cuts it back.
 
     A new dump writes a frame when its first run starts on an output step; the resumed dump
-    is told to skip the frame that the file already holds (``dump_modify delay``).
+    is told to skip the frame that the file already holds (``dump_modify delay``). A run
+    resumed where the dump is absent (a checkpoint carried to another machine without its
+    bulk) starts a new dump at the resume: ``starts_s`` is then its first frame's time.
     """
 
     name = "dump"
@@ -169,6 +202,8 @@ class DumpFile(Operation):
         self.dump_id = dump_id
         self.filename = filename
         self.size = 0
+        self.starts_s = 0.0
+        self._fresh = False  # resumed without the file: the dump begins again here
 
     def define_commands(self, every: int, append: bool = False) -> list[str]:
         """The LAMMPS commands that define the dump (the input's, and a re-definition)."""
@@ -178,13 +213,20 @@ class DumpFile(Operation):
     def prepare(self, sim, resumed: bool) -> None:
         self.path = sim.rundir.path / self.filename
         self.root = sim.rundir.rank == 0
-        if resumed and self.root and self.path.exists():
+        # every rank decides alike (the run directory is shared by the ranks of one job)
+        self._fresh = resumed and self.size > 0 and not self.path.exists()
+        if self._fresh:
+            self.starts_s = sim.step * sim.model.dt
+            sim.warn_once("dump", f"{self.path.name} was not there to continue: a new dump starts at the resume, "
+                          f"t = {self.starts_s:.6g} s (the frames before it are not in this run directory)")
+        elif resumed and self.root and self.path.exists():
             cut_back(self.path, self.size)
 
     def lammps_commands(self, sim, resumed: bool) -> list[str]:
         if not resumed:
             return []
-        return [f"dump_modify {self.dump_id} append yes delay {sim.step + 1}"]
+        # a new file takes the resume step's frame too (when it is an output step)
+        return [f"dump_modify {self.dump_id} append yes delay {sim.step + (0 if self._fresh else 1)}"]
 
     def bytes_now(self) -> int:
         """The file's size now on rank 0 (0 elsewhere, and before the file exists)."""
@@ -201,7 +243,11 @@ class DumpFile(Operation):
             self.size = os.path.getsize(self.path) if self.path.exists() else 0
 
     def state(self) -> dict:
-        return {"bytes": self.size}
+        return {"bytes": self.size, "starts_s": self.starts_s}
 
     def restore(self, state: dict) -> None:
         self.size = int(state["bytes"])
+        self.starts_s = float(state.get("starts_s", 0.0))  # (older checkpoints lack it)
+
+    def summary(self) -> dict:
+        return {"dump_starts_s": self.starts_s}

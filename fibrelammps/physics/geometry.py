@@ -90,3 +90,37 @@ def segment_distance(p0, p1, q0, q1):
     s = np.take_along_axis(s_all, k, axis=0)[0]
     t = np.take_along_axis(t_all, k, axis=0)[0]
     return d, s, t
+
+
+def bond_orientation_tensor(x, bonds, box):
+    """Second-order orientation tensor a_ij = <p_i p_j> over the bonds of a frame.
+
+    p is the unit vector of each bond (minimum image in the triclinic box), every bond counted
+    once: all bonds are one segment long, so this is the length-weighted average over the
+    fibre material (trace 1).
+
+    Parameters
+    ----------
+    x : (n, 3) array
+        Bead positions, mm (wrapped or unwrapped).
+    bonds : (nb, 2) int array
+        0-based bead pairs.
+    box : tuple
+        (xprd, yprd, zprd, xy, xz, yz), mm (LAMMPS' convention).
+
+    Returns
+    -------
+    a : (3, 3) array
+        The tensor (zeros when there is no bond).
+    vec : (nb, 3) array
+        The minimum-image bond vectors, mm.
+    """
+    from .hydro import minimum_image
+
+    bonds = np.asarray(bonds, int).reshape(-1, 2)
+    x = np.asarray(x, float)
+    if not len(bonds):
+        return np.zeros((3, 3)), np.zeros((0, 3))
+    vec = minimum_image(x[bonds[:, 1]] - x[bonds[:, 0]], box)
+    p = vec / np.linalg.norm(vec, axis=1, keepdims=True)
+    return p.T @ p / len(p), vec

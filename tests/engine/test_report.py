@@ -54,6 +54,21 @@ def test_orientation_tensor_of_the_run(run_dir):
     assert np.allclose(r.tensor[0], a0, atol=0.05)
 
 
+def test_the_runs_own_orientation_csv_matches_the_dump_analysis(run_dir):
+    """orientation.csv (written in the run from LAMMPS' positions and the bonds left) against
+    the analysis of the dump (MDAnalysis frames, bonds from the fragment labels): same times,
+    same tensor at every output, through the breaks."""
+    import pandas as pd
+
+    r = OrientationTensor.from_run(run_dir).run().results
+    own = pd.read_csv(run_dir / "orientation.csv")
+    assert np.allclose(own["time_s"], r.times, rtol=1e-9, atol=1e-12)
+    for name, (j, k) in {"a_xx": (0, 0), "a_yy": (1, 1), "a_zz": (2, 2), "a_xy": (0, 1), "a_xz": (0, 2),
+                         "a_yz": (1, 2)}.items():
+        assert np.allclose(own[name], r.tensor[:, j, k], atol=1e-7), name
+    assert np.allclose(own[["a_xx", "a_yy", "a_zz"]].sum(axis=1), 1.0, atol=1e-7)
+
+
 def test_fit_attrition_prints_the_moulding_parameters(run_dir, capsys):
     assert main(["fit-attrition", str(run_dir), "--bootstrap", "3"]) == 0
     out = capsys.readouterr().out

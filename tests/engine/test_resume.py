@@ -18,9 +18,10 @@ import pytest
 
 from conftest import make_cfg
 from fibrelammps import checkpoint as ckpt
+from fibrelammps.analysis.dump import read_dump
 from fibrelammps.engine import RunInterrupted, Simulation, scene_model
 from fibrelammps.operations import Operation
-from fibrelammps.rundir import partial_dir
+from fibrelammps.rundir import BULK, carry_files, partial_dir
 
 MPIRUN = Path(sys.executable).with_name("mpirun")
 
@@ -30,7 +31,7 @@ CELL = ["couette", "--quiet", "--set", "fibres.count=40", "--set", "fibres.lengt
         "--set", "run.duration=0.008 s", "--set", "run.output_interval=0.001 s",
         "--set", "breakage.model=probabilistic", "--set", "breakage.sampling=per_check",
         "--set", "breakage.max_radius=600 um", "--set", "run.checkpoint_interval=300"]
-OUTPUTS = ("lengths.csv", "breaks.csv", "contacts.csv", "traj.lammpsdump")
+OUTPUTS = ("lengths.csv", "orientation.csv", "breaks.csv", "contacts.csv", "traj.lammpsdump")
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
 
 
@@ -147,6 +148,56 @@ def test_killed_runs_resume_under_two_ranks(tmp_path):
     assert any("continuing the interrupted run" in s for s in said)
     assert json.loads((out / "summary.json").read_text())["mpi_ranks"] == 2
     _same_outputs(ref, out)
+
+
+def summary_dt(run):
+    return json.loads((run / "summary.json").read_text())["dt_s"]
+
+
+def test_a_run_carried_without_its_bulk_continues_elsewhere_to_the_same_tables(tmp_path):
+    """A session's end: the run is stopped, only its carry files travel (a commit), and a clean
+    checkout in another place continues it with the same command."""
+    ref = tmp_path / "ref"
+    t0 = time.monotonic()
+    _run(_cli(ref, *CELL), tmp_path)
+    wall = time.monotonic() - t0
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    p = subprocess.Popen(_cli(here / "run", *CELL), cwd=here, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=ENV, start_new_session=True)
+    _wait_for_checkpoint(here / "run", p, 2.0 * wall + 60.0)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 143, err
+    part = partial_dir(here / "run")
+    stopped_at = ckpt.info(ckpt.find(part))["time_s"]
+    carried = carry_files(part)
+    assert not {f.name for f in carried} & set(BULK) and any(f.name == ckpt.RESTART for f in carried)
+    for f in carried:
+        dest = there / part.name / f.relative_to(part)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(f, dest)
+    r = _run(_cli(there / "run", *CELL), there)
+    assert "continuing the interrupted run" in r.stdout
+    out = there / "run"
+    # the stop checkpoint re-initialised LAMMPS where the reference ran on (neighbour order, so
+    # the last bits, which the dense contacts amplify to ~1e-6 within 8000 steps): the same
+    # breaks, tables equal to that
+    for f in ("lengths.csv", "breaks.csv", "topology.data"):
+        assert (out / f).read_bytes() == (ref / f).read_bytes(), f
+    assert len((ref / "breaks.csv").read_text().splitlines()) > 5
+    for f in ("orientation.csv", "contacts.csv"):
+        a, b = np.loadtxt(out / f, delimiter=",", skiprows=1), np.loadtxt(ref / f, delimiter=",", skiprows=1)
+        assert a.shape == b.shape and np.allclose(a, b, rtol=1e-4, atol=1e-5), f
+    # the dump begins again at the resume: the reference's frames from there on
+    new, old = read_dump(out / "traj.lammpsdump"), read_dump(ref / "traj.lammpsdump")
+    assert 0 < len(new.steps) < len(old.steps)
+    np.testing.assert_array_equal(new.steps, old.steps[-len(new.steps):])
+    assert new.steps[0] * summary_dt(out) >= stopped_at - 1e-12
+    np.testing.assert_allclose(new.positions(), old.positions()[-len(new.steps):], atol=1e-4)  # mm
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "complete" and summary["dump_starts_s"] == pytest.approx(stopped_at)
+    assert any("a new dump starts at the resume" in m for m in summary["messages"])
 
 
 def test_same_config_and_seed_give_identical_files(tmp_path):

@@ -226,11 +226,22 @@ def test_a_failing_point_is_named_and_the_sweep_exits_1(tmp_path, capsys):
     assert set(pd.read_csv(out / "sweep.csv")["fibres.count"]) == {40}
 
 
+def _wait_for_outputs(run_dir, proc, limit):
+    """Until the running point has written two outputs past its start (or it ended, or limit s)."""
+    import time
+
+    lengths = run_dir.with_name(f".{run_dir.name}.partial") / "lengths.csv"
+    t0 = time.time()
+    while time.time() - t0 < limit and proc.poll() is None:
+        if lengths.exists() and len(lengths.read_text().splitlines()) >= 3:
+            break
+        time.sleep(0.05)
+
+
 def test_a_point_stopped_by_a_signal_continues_from_its_checkpoint(tmp_path, capsys):
     """SIGTERM to a point's run (as a scheduler's time limit sends): it checkpoints and stops;
     the next sweep continues it from there rather than from the start."""
     import signal
-    import time
 
     f = tmp_path / "long.toml"
     f.write_text(TINY.replace("replicates = 2", "replicates = 1").replace('["300 um", "550 um"]', '["550 um"]')
@@ -242,12 +253,7 @@ def test_a_point_stopped_by_a_signal_continues_from_its_checkpoint(tmp_path, cap
     cfg = sw.write_configs(s, out)[p.name]
     proc = subprocess.Popen([sys.executable, "-m", "fibrelammps.cli", "run", str(cfg), "--out", str(p.run_dir), "--quiet"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    lengths = p.run_dir.with_name(f".{p.name}.partial") / "lengths.csv"
-    t0 = time.time()
-    while time.time() - t0 < 120 and proc.poll() is None:
-        if lengths.exists() and len(lengths.read_text().splitlines()) >= 3:  # two outputs past the start
-            break
-        time.sleep(0.05)
+    _wait_for_outputs(p.run_dir, proc, 120)
     proc.send_signal(signal.SIGTERM)
     said = proc.communicate(timeout=120)[0]
     assert proc.returncode == 143, said
@@ -270,3 +276,41 @@ def test_local_points_side_by_side_default_to_one_rank_per_core(monkeypatch):
     assert sweep_exec.default_jobs("local", 2) == 1  # two 2-rank points at once shared 2 cores
     assert sweep_exec.default_jobs("local", 4) == 1
     assert sweep_exec.default_jobs("slurm", 2) == 2
+
+
+@pytest.mark.skipif(not MPIRUN.exists() and not shutil.which("mpirun"), reason="no mpirun")
+def test_sigterm_to_the_sweep_stops_its_points_with_checkpoints_and_starts_no_more(tmp_path, capsys):
+    """A session's end (``paper.py park``): SIGTERM to the sweep reaches each running point's
+    ranks once (not their launcher, which would end them without a checkpoint); the point
+    checkpoints, the next point does not start, and the same sweep command continues."""
+    import signal
+
+    from fibrelammps.sweep_exec import sweep_process
+
+    f = tmp_path / "two.toml"
+    f.write_text(TINY.replace("replicates = 2", "replicates = 1")
+                 .replace('"run.duration" = "0.005 s"', '"run.duration" = "0.05 s"'))
+    out = tmp_path / "out"
+    s = sw.load(f)
+    sw.assign_run_dirs(s, out)
+    first, second = s.points
+    proc = subprocess.Popen([sys.executable, "-m", "fibrelammps.cli", "sweep", str(f), "--out", str(out), "--jobs", "1",
+                             "--ranks", "2"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    _wait_for_outputs(first.run_dir, proc, 180)
+    pid = sweep_process(out)
+    assert pid is not None and proc.poll() is None
+    os.kill(pid, signal.SIGTERM)
+    said = proc.communicate(timeout=180)[0]
+    assert proc.returncode == 143, said
+    assert "stopped by signal 15" in said
+    assert sw.status(first.run_dir) == "interrupted" and sw.status(second.run_dir) == "pending"
+    summary = json.loads((first.run_dir.with_name(f".{first.name}.partial") / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["mpi_ranks"] == 2
+    assert sweep_process(out) is None and not (out / ".sweep.pid").exists()
+    assert not list(out.glob(".*.lock"))  # the ranks ended cleanly (no stale lock)
+    capsys.readouterr()
+    assert main(["sweep", str(f), "--out", str(out), "--jobs", "1", "--ranks", "2"]) == 0
+    assert "0 complete, 2 to run" in capsys.readouterr().out
+    summary = json.loads((first.run_dir / "summary.json").read_text())
+    assert summary["status"] == "complete" and len(summary["resumed_at_steps"]) == 1
+    assert sw.status(second.run_dir) == "complete"

@@ -113,3 +113,28 @@ def test_run_and_report_through_the_sweep_on_a_shrunken_cell(tmp_path):
     assert all((d[r] / "orientation.csv").exists() for lab, d in dirs.items() if lab in grid_labels for r in (0, 1))
     trends = pd.read_csv(tmp_path / "out" / "trend_table.csv")
     assert any(trends["paper's claim"].str.startswith("larger R_c breaks faster"))
+
+
+def test_park_names_each_interrupted_runs_checkpoint_and_tables_but_not_its_bulk(tmp_path, capsys):
+    """``paper.py park`` with nothing running: it lists what a commit must carry (the last
+    complete checkpoint and the small tables; not the dump, topology or LAMMPS log) and says
+    which interrupted run has no checkpoint to carry."""
+    from fibrelammps import checkpoint as ckpt
+
+    mod = _studies()
+    grid = tmp_path / "work" / "fig07_08_grid"
+    part = grid / ".couette-aaaa.partial"
+    (part / ckpt.CURRENT).mkdir(parents=True)
+    for name in ("lengths.csv", "summary.json", "config.toml", "traj.lammpsdump", "topology.data", "log.lammps"):
+        (part / name).write_text("x\n")
+    (part / ckpt.CURRENT / ckpt.RESTART).write_bytes(b"restart")
+    (part / ckpt.CURRENT / "COMPLETE").write_text('{"step": 7, "time_s": 0.25}')
+    (part / "checkpoint.new").mkdir()  # an unfinished one is not carried
+    (part / "checkpoint.new" / ckpt.RESTART).write_bytes(b"half")
+    (grid / ".couette-bbbb.partial").mkdir()  # stopped before its first checkpoint
+    assert mod.main(["--work", str(tmp_path / "work"), "park"]) == 0
+    said = capsys.readouterr().out
+    line = next(ln for ln in said.splitlines() if ln.startswith("to carry them:"))
+    carried = {Path(p).relative_to(part).as_posix() for p in line.split(" -- ")[1].split()}
+    assert carried == {"lengths.csv", "summary.json", "config.toml", "checkpoint/lammps.restart", "checkpoint/COMPLETE"}
+    assert "t = 0.25 s" in said and "couette-bbbb.partial: no complete checkpoint to carry" in said
