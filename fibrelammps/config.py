@@ -118,6 +118,7 @@ SCHEMA: dict[str, Field] = {
     "numerics.solve_error": Field("quantity", "auto", "implicit: the step's solve also stops once no bead's displacement can be off by more than this, nor by more than numerics.solve_error_fraction of the step's own displacement (the bound: the residual over the drag, |r|/zeta, bounds the error's 2-norm over all beads, as zeta I + dt J >= zeta I); it stops at the first of this and numerics.implicit_tolerance. 'auto': D/(5B), at most D/10 (0.4 of the contact law's decay length; on the paper cell's plateau 1.41-1.44x faster than the relative residual 1e-4 alone, 1.2x while it breaks, with one step's error 1 % of its motion, runs/paper/solve_error); 'off': the relative residual alone", dim="mm", positive=True, auto=True, off=True),
     "numerics.solve_error_fraction": Field("float", 0.03, "implicit: the fraction of the step's displacement (2-norm over all beads) that bounds the solve's error with numerics.solve_error", lo=0.0, hi=0.5),
     "numerics.contact_newton": Field("int", 8, "implicit: most Newton iterations per step on the exponential contact law (0: the plain linearised step, which takes a pair that one step closes by more than D/(2B) past its balance or through its partner: fragment cells and A at 10x then fail; in the sheared full cell at 2.4e-4-4.8e-4 s the iterations cost 14-39 % and change no close-pair count measured, benchmarks/results/contact_accuracy.md)", nonnegative=True),
+    "numerics.implicit_refactor": Field("int", 1, "implicit: steps between the factorisations of the chains' preconditioner (1: every step); in between the previous factor preconditions the conjugate-gradient solve, which still solves the current step's matrix (a re-neighbouring, a run's set-up or a break refactors at once). Speed only; benchmarks/results/refactor.md", lo=1, physics=False),
     "numerics.contact_newton_tolerance": Field("float", 0.2, "implicit: the Newton iterations stop when every contact's force at the end of the step is within this fraction of max(F, A) of its linearisation (0.2: in the paper cell at 2.4e-4 s 18 % more CG iterations and 14 % more time per step than none, benchmarks/results/engine_levers.md; contacts weaker than A keep errors up to 0.2 A)", lo=1e-6, hi=1.0),
     "numerics.settle_time": Field("quantity", "auto", "couette: the packed cell relaxes at rest this long before the clock starts (its joints are bent up to fibres.max_joint_angle), at numerics.settle_timestep; 'auto': 15 single-joint relaxation times with the implicit integrator when its step is larger than the settle step, else 0", dim="s", nonnegative=True, auto=True),
     "numerics.settle_timestep": Field("quantity", "auto", "step of the settling at rest, or 'auto': a joint let go from fibres.max_joint_angle moves its bead by at most D/4 per step", dim="s", positive=True, auto=True),
@@ -354,6 +355,16 @@ class Config:
     def physics_hash(self) -> str:
         ident = {k: self.raw[k] for k, f in SCHEMA.items() if f.physics}
         return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def canonical_toml(text: str) -> str | None:
+    """A saved config (its TOML text) as this version writes it: keys added since it was saved
+    take their defaults, so that a run interrupted before a new setting existed still matches
+    its own command. None when the text no longer resolves (a key this version lacks)."""
+    try:
+        return resolve(overrides=flatten(tomllib.loads(text))).to_toml()
+    except (ConfigError, tomllib.TOMLDecodeError):
+        return None
 
 
 def resolve(scene: str | None = None, file: str | Path | None = None, overrides: dict | None = None) -> Config:

@@ -20,7 +20,7 @@ from . import __version__
 from . import checkpoint as ckpt
 from . import templates as tpl
 from ._lammps import new_lammps
-from .config import Config, ConfigError
+from .config import Config, ConfigError, canonical_toml
 from .diagnosis import SimulationUnstable, diagnose
 from .lock import RunLock
 from .model import Model, build_model
@@ -183,6 +183,8 @@ class Simulation:
             "solve_error": (" error {:.6g} {:.10g}".format(*m.extras["solve_error"])
                             if m.extras.get("solve_error") else ""),
             "contact_newton": f"{m.extras['contact_newton']} {m.extras['contact_newton_tolerance']:.6g}",
+            "implicit_refactor": (f" refactor {m.extras['implicit_refactor']}"
+                                  if m.extras.get("implicit_refactor", 1) > 1 else ""),
             # with the adaptive step a bond past l_max is run again, not an error on one rank
             "implicit_stretch": "retry" if m.step_displacement is not None else "error",
             "rotational_friction": self.rotfric_kind or "none",
@@ -524,7 +526,7 @@ class Simulation:
         return ckpt.finish(self.rundir.path, state, root)
 
     def _restore(self, state: dict) -> None:
-        if state["config"] != self.cfg.to_toml():
+        if state["config"] != self.cfg.to_toml() and canonical_toml(state["config"]) != self.cfg.to_toml():
             raise ConfigError(f"{self.rundir.path}: its checkpoint was written with another config; resume it with "
                               f"'fibrelammps resume {self.rundir.final}' or start again with --force")
         self.started = state["started"]
@@ -540,12 +542,13 @@ class Simulation:
         self.system.restore(state["system"])
         self._positions = np.asarray(state["positions"], float)
         saved = state["operations"]
-        missing = [op.name for op in self.operations if op.name not in saved]
+        missing = [op.name for op in self.operations if op.name not in saved and not op.restore_missing()]
         if missing:
             raise ConfigError(f"{self.rundir.path}: its checkpoint lacks the state of {', '.join(missing)}; "
                               f"start again with --force")
         for op in self.operations:
-            op.restore(saved[op.name])
+            if op.name in saved:
+                op.restore(saved[op.name])
 
     # ----------------------------------------------------------------- summary
     def _finish(self, folder: Path, status: str, wall: float) -> None:

@@ -82,6 +82,11 @@ class Operation:
     def restore(self, state: dict) -> None:
         """Take back a :meth:`state` (before :meth:`start` with ``resumed=True``)."""
 
+    def restore_missing(self) -> bool:
+        """A checkpoint written before this operation existed holds no state of it: whether the
+        run may go on without it (the operation then stands aside); False refuses the resume."""
+        return False
+
     def summary(self) -> dict:
         """Entries for summary.json."""
         return {}

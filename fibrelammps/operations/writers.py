@@ -77,6 +77,26 @@ class OrientationWriter(_FileOperation):
     def __init__(self, every: int):
         self.every = every
         self.file = CsvFile("orientation.csv", ORIENTATION_COLUMNS)
+        self.off = False
+
+    def restore_missing(self) -> bool:
+        # a run begun before the run wrote orientation.csv goes on without it (its dump has
+        # the frames: fibrelammps.analysis.OrientationTensor derives the same table)
+        self.every, self.off = 0, True
+        return True
+
+    def prepare(self, sim, resumed: bool) -> None:
+        if not self.off:
+            super().prepare(sim, resumed)
+
+    def state(self) -> dict:
+        return {"off": True} if self.off else super().state()
+
+    def restore(self, state: dict) -> None:
+        if state.get("off"):
+            self.restore_missing()
+        else:
+            super().restore(state)
 
     def start(self, sim, resumed: bool) -> None:
         if not resumed:

@@ -200,6 +200,41 @@ def test_a_run_carried_without_its_bulk_continues_elsewhere_to_the_same_tables(t
     assert any("a new dump starts at the resume" in m for m in summary["messages"])
 
 
+def test_a_run_interrupted_under_an_older_version_continues(tmp_path):
+    """A checkpoint written before a setting and an output existed (here: no
+    numerics.implicit_refactor in its config, no orientation writer's state): the same command
+    continues it, the new setting at its default, and the output it lacks stands aside."""
+    ref = tmp_path / "ref"
+    t0 = time.monotonic()
+    _run(_cli(ref, *CELL), tmp_path)
+    wall = time.monotonic() - t0
+    p = subprocess.Popen(_cli(tmp_path / "old", *CELL), cwd=tmp_path, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=ENV, start_new_session=True)
+    _wait_for_checkpoint(tmp_path / "old", p, 2.0 * wall + 60.0)
+    _kill_tree(p)
+    p.communicate()
+    part = partial_dir(tmp_path / "old")
+    point = ckpt.find(part)
+    assert point is not None
+
+    def older(text):
+        assert "implicit_refactor = 1" in text
+        return "".join(ln for ln in text.splitlines(keepends=True) if not ln.startswith("implicit_refactor"))
+
+    (part / "config.toml").write_text(older((part / "config.toml").read_text()))
+    st = json.loads((point / "state.json").read_text())
+    st["config"] = older(st["config"])
+    del st["operations"]["orientation"]
+    (point / "state.json").write_text(json.dumps(st))
+    (part / "orientation.csv").unlink()
+    r = _run(_cli(tmp_path / "old", *CELL), tmp_path)
+    assert "continuing the interrupted run" in r.stdout
+    out = tmp_path / "old"
+    for f in ("lengths.csv", "breaks.csv", "contacts.csv", "traj.lammpsdump"):
+        assert (out / f).read_bytes() == (ref / f).read_bytes(), f
+    assert not (out / "orientation.csv").exists()
+
+
 def test_same_config_and_seed_give_identical_files(tmp_path):
     a, b = tmp_path / "a", tmp_path / "b"
     _run(_cli(a, *SHORT), tmp_path)
