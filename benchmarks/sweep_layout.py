@@ -63,7 +63,8 @@ def main(argv=None):
     info = json.loads((state / "checkpoint" / "COMPLETE").read_text())
     t0 = float(info["time_s"])
     t_end = t0 + args.window
-    summary = json.loads((state / "summary.json").read_text())
+    lengths = [ln.split(",") for ln in (state / "lengths.csv").read_text().splitlines()[1:]]
+    n_frag = next((int(r[1]) for r in reversed(lengths) if float(r[0]) <= t0 + 1e-9), None)
     rows = []
     for rnd in range(args.repeats):
         order = ["ranks", "side"] if rnd % 2 == 0 else ["side", "ranks"]
@@ -81,9 +82,8 @@ def main(argv=None):
 
     print(f"# Sweep layout on {args.cores} cores: one point on {args.cores} MPI ranks, or {args.cores} "
           f"serial points side by side\n")
-    print(f"From the checkpoint of `{state.name}` at t = {t0:.4g} s ({summary.get('n_beads')} beads, "
-          f"{summary.get('n_fibres_final')} fragments when it stopped), {args.window} s of shear per run, "
-          f"{args.repeats} rounds (order alternating).\n")
+    print(f"From the checkpoint of `{state.name}` at t = {t0:.4g} s ({n_frag} fragments then), {args.window} s "
+          f"of shear per run, {args.repeats} rounds (order alternating).\n")
     print("| round | ranks: loop s | ranks: simulated s per wall s | side by side: slowest loop s "
           "| side by side: simulated s per wall s (all points) | throughput side by side / ranks |")
     print("|---|---|---|---|---|---|")

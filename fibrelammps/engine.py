@@ -183,8 +183,6 @@ class Simulation:
             "solve_error": (" error {:.6g} {:.10g}".format(*m.extras["solve_error"])
                             if m.extras.get("solve_error") else ""),
             "contact_newton": f"{m.extras['contact_newton']} {m.extras['contact_newton_tolerance']:.6g}",
-            "implicit_refactor": (f" refactor {m.extras['implicit_refactor']}"
-                                  if m.extras.get("implicit_refactor", 1) > 1 else ""),
             # with the adaptive step a bond past l_max is run again, not an error on one rank
             "implicit_stretch": "retry" if m.step_displacement is not None else "error",
             "rotational_friction": self.rotfric_kind or "none",

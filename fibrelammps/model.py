@@ -214,7 +214,6 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
                 "check_tolerance": v["breakage.check_tolerance"],
                 "integrator": v["numerics.integrator"], "implicit_tolerance": v["numerics.implicit_tolerance"],
                 "contact_newton": int(v["numerics.contact_newton"]),
-                "implicit_refactor": int(v["numerics.implicit_refactor"]),
                 "contact_newton_tolerance": v["numerics.contact_newton_tolerance"],
                 "contact_prune": None if v["numerics.contact_prune"] == "auto" else to_model(v["numerics.contact_prune"]),
                 "breakage_start": to_model(v["breakage.start_time"]), "break_substeps": substeps,

@@ -194,6 +194,10 @@ def write_study_tables(got: dict[str, list[dict]], folder: Path, params: dict) -
         first(pd.concat(state)).to_csv(folder / "state.csv", index=False, float_format="%.5g")
 
 
+#: the first checks, where the packing's joints bent past l/R_c break (6 checks at 2.4e-4 s)
+BURST_S = 1.5e-3
+
+
 def _trend_line(claim: str, d: Estimate, what: str, unit: str = "mm") -> dict:
     return {"paper's claim": claim, "measure (paired by packing)": what,
             "difference": d.text(3, unit), "verdict": verdict(d)}
@@ -212,6 +216,7 @@ def _grid(reps, params, out, md, trends, plt):
         ps = g(rc, a)
         t_end = end_time(ps)
         rows.append({"R_c [um]": rc, "A [mN]": a, "seeds": len(ps),
+                     f"breaks in {BURST_S * 1e3:g} ms": est(ps, lambda p: breaks_before(p, BURST_S)).text(1),
                      "breaks in 0.5 s": est(ps, lambda p: breaks_before(p, 0.5)).text(1),
                      "Ln(1 s) [mm]": est(ps, lambda p: at(p["lengths"], 1.0, "Ln_mm")).text(3),
                      f"Ln({t_end:g} s) [mm]": est(ps, lambda p: at(p["lengths"], t_end, "Ln_mm")).text(3),
@@ -219,6 +224,7 @@ def _grid(reps, params, out, md, trends, plt):
                      "breaks total": est(ps, lambda p: len(p["breaks"])).text(1)})
         for p in ps:
             per_seed.append({"critical_radius_um": rc, "A_mN": a, "replicate": p["replicate"], "seed": p["seed"],
+                             f"breaks_first_{BURST_S * 1e3:g}ms": breaks_before(p, BURST_S),
                              "breaks_first_0.5s": breaks_before(p, 0.5),
                              "Ln_1s_mm": at(p["lengths"], 1.0, "Ln_mm"), "Lw_1s_mm": at(p["lengths"], 1.0, "Lw_mm"),
                              "Ln_end_mm": at(p["lengths"], t_end, "Ln_mm"), "Lw_end_mm": at(p["lengths"], t_end, "Lw_mm"),

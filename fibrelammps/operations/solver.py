@@ -12,11 +12,9 @@ from .base import Context, Operation
 #: relative to the flow in one step since the last read (mm; the read starts the next interval),
 #: [11] the longest bond past l_max that the contact style met or the fix's end-of-step check saw since the
 #: last read (mm; 0: none), [12] the deepest overlap 1 - d/D past D/2 that a step carried a contact pair
-#: into, seen by the fix's end-of-step check since the last read (0: none), [13] solves and contact
-#: corrections preconditioned by an older factor of the chains (numerics.implicit_refactor > 1)
+#: into, seen by the fix's end-of-step check since the last read (0: none)
 _LARGEST, _SOLVES, _ITERATIONS, _NEWTON, _NEWTON_STEPS, _DISPLACEMENT, _STRETCHED, _OVERLAP = 2, 5, 6, 7, 8, 9, 10, 11
-_REUSED = 12
-_KEYS = ("solves", "iterations", "largest", "newton", "newton_steps", "reused")
+_KEYS = ("solves", "iterations", "largest", "newton", "newton_steps")
 
 
 class ImplicitSolverStats(Operation):
@@ -36,8 +34,7 @@ class ImplicitSolverStats(Operation):
 
     def _counts(self, sim) -> dict:
         return {"solves": int(self._read(sim, _SOLVES)), "iterations": int(self._read(sim, _ITERATIONS)),
-                "newton": int(self._read(sim, _NEWTON)), "newton_steps": int(self._read(sim, _NEWTON_STEPS)),
-                "reused": int(self._read(sim, _REUSED))}
+                "newton": int(self._read(sim, _NEWTON)), "newton_steps": int(self._read(sim, _NEWTON_STEPS))}
 
     def displacement(self, sim) -> float:
         """The largest displacement of a bead relative to the flow in one step since the last
@@ -78,5 +75,4 @@ class ImplicitSolverStats(Operation):
                                     "max_iterations": self.now["largest"],
                                     "contact_newton_iterations": self.now["newton"],
                                     "steps_with_contact_newton": self.now["newton_steps"],
-                                    "solves_on_an_older_factor": self.now["reused"],
                                     "largest_step_displacement_um": 1e3 * self.largest_step}}

@@ -199,18 +199,13 @@ class FixFibreImplicit : public Fix {
           shear_check = false;
         else
           error->all(FLERR, "fix fibre/implicit: reneighbor must be shear or lammps");
-      } else if (strcmp(arg[iarg], "refactor") == 0) {
-        // refactor N: the chains' factor is rebuilt every N steps (and at every re-neighbouring,
-        // run set-up and topology change); in between the previous one preconditions
-        refactor_every = utils::inumeric(FLERR, arg[iarg + 1], false, lmp);
-        if (refactor_every < 1) error->all(FLERR, "fix fibre/implicit: refactor N must be >= 1");
       } else
         error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, error, maxiter, contacts, precondition, "
-                   "stretch, reneighbor or refactor", arg[iarg]);
+                   "stretch or reneighbor", arg[iarg]);
     }
     time_integrate = 1;
     vector_flag = 1;
-    size_vector = 13;
+    size_vector = 12;
     if (shear_check) {
       force_reneighbor = 1;
       next_reneighbor = -1;
@@ -283,7 +278,6 @@ class FixFibreImplicit : public Fix {
 
   void post_neighbor() override
   {
-    factor_step = -1;    // atoms re-indexed: the chains are found and factored again
     // the reference of the shear-aware rebuild check: positions and box at this build
     const int nlocal = atom->nlocal;
     double **x = atom->x;
@@ -333,7 +327,6 @@ class FixFibreImplicit : public Fix {
   {
     prev_tag.clear();
     prev_sol.clear();
-    factor_step = -1;
     // the reach of the rebuild check; here, not in init(): LAMMPS initialises the neighbour
     // settings (cutneighmax) after the fixes
     reach = neighbor->cutneighmax;
@@ -443,7 +436,6 @@ class FixFibreImplicit : public Fix {
     if (n == 6) return (double) iter_sum;
     if (n == 7) return (double) newton_sum;
     if (n == 8) return (double) newton_steps;
-    if (n == 12) return (double) factor_reused;    // [13]: solves on an older factor (refactor N)
     double all = 0.0;
     if (n == 10) {
       // [10]: the longest bond past l_max that the contact style met or guard_bonds() saw
@@ -523,10 +515,6 @@ class FixFibreImplicit : public Fix {
   double zeta = 1.0, kbend = 0.0, tol = 1.0e-6;
   double err_rel = 0.0, err_abs = 0.0;    // error ETA EPS (ETA = 0: off)
   int maxiter = 500;
-  int refactor_every = 1;      // steps between the chains' factorisations (refactor N)
-  bigint factor_step = -1;     // the step of the factor in use (-1: none valid)
-  size_t factor_nbonds = 0;    // the bond links it was built with
-  bigint factor_reused = 0;    // solves (and contact corrections) preconditioned by an older factor
   int newton_max = 8;          // contact Newton iterations per step (0: off)
   double newton_tol = 0.2;     // their stop: force error / max(F, A) per contact
   bigint newton_sum = 0, newton_steps = 0;
@@ -1314,20 +1302,6 @@ class FixFibreImplicit : public Fix {
   void prepare_matrix(int nall)
   {
     pack_contacts(nall);
-    if (refactor_every > 1 && !sweep) {
-      // an older factor of the same chains still preconditions (the CG solves the current
-      // matrix either way); every rank decides alike, as factoring is collective
-      int stale = factor_step < 0 || update->ntimestep - factor_step >= refactor_every ||
-          bonds.size() != factor_nbonds;
-      int any = 0;
-      MPI_Allreduce(&stale, &any, 1, MPI_INT, MPI_MAX, world);
-      if (!any) {
-        factor_reused++;
-        return;
-      }
-      factor_step = update->ntimestep;
-      factor_nbonds = bonds.size();
-    }
     diag.assign(9 * (size_t) nall, 0.0);
     diag_J(diag.data());
     cvec = nullptr;

@@ -201,9 +201,10 @@ def test_a_run_carried_without_its_bulk_continues_elsewhere_to_the_same_tables(t
 
 
 def test_a_run_interrupted_under_an_older_version_continues(tmp_path):
-    """A checkpoint written before a setting and an output existed (here: no
-    numerics.implicit_refactor in its config, no orientation writer's state): the same command
-    continues it, the new setting at its default, and the output it lacks stands aside."""
+    """A checkpoint written before a setting and an output existed (here: its config without
+    numerics.contact_newton_tolerance, as if that key were new, and no orientation writer's
+    state): the same command continues it, the setting at its default, and the output it lacks
+    stands aside."""
     ref = tmp_path / "ref"
     t0 = time.monotonic()
     _run(_cli(ref, *CELL), tmp_path)
@@ -218,8 +219,8 @@ def test_a_run_interrupted_under_an_older_version_continues(tmp_path):
     assert point is not None
 
     def older(text):
-        assert "implicit_refactor = 1" in text
-        return "".join(ln for ln in text.splitlines(keepends=True) if not ln.startswith("implicit_refactor"))
+        assert "contact_newton_tolerance = 0.2" in text  # the default
+        return "".join(ln for ln in text.splitlines(keepends=True) if not ln.startswith("contact_newton_tolerance"))
 
     (part / "config.toml").write_text(older((part / "config.toml").read_text()))
     st = json.loads((point / "state.json").read_text())

@@ -92,20 +92,3 @@ def test_the_displacement_error_rule_bounds_the_step_error(tmp_path, dt):
         assert err <= bound + 1e-8, (fraction, cap_mm, err, bound)
         # and it stopped before the tight solve
         assert stats["max_iterations"] < ref_stats["max_iterations"], (fraction, cap_mm, stats, ref_stats)
-
-
-@pytest.mark.parametrize("every", [4, 25])
-def test_an_older_factor_preconditions_to_the_same_converged_steps(tmp_path, every):
-    """numerics.implicit_refactor: 25 steps of the dense cell solved to 1e-10 with the chains'
-    factor rebuilt every step, and every 4th or 25th step only (the older factor preconditions
-    the solves between): the same trajectory to the solve's tolerance, the factor reused where
-    it may be, and the iterations they cost grow by little."""
-    ref, ref_stats = _run(tmp_path, "every1", "jacobi", 1e-10, 25)
-    got, stats = _run(tmp_path, f"every{every}", "jacobi", 1e-10, 25, numerics__implicit_refactor=every)
-    scale = np.linalg.norm(ref)
-    assert np.max(np.linalg.norm(ref, axis=1)) > 1e-4
-    assert np.linalg.norm(got - ref) / scale < 1e-7
-    assert ref_stats["solves_on_an_older_factor"] == 0
-    # (a run's set-up and each re-neighbouring refactor at once, so not all the others reuse it)
-    assert 0 < stats["solves_on_an_older_factor"] <= 25 - 25 // every
-    assert stats["mean_iterations"] < 1.5 * ref_stats["mean_iterations"], (stats, ref_stats)
