@@ -134,8 +134,30 @@ def _plt():
     return plt
 
 
-def _band(ax, reps: list[dict], col: str, table=lambda p: p["lengths"], **kw):
-    """Seed mean as a step curve, the seeds' min-max as a shaded band (none for one seed)."""
+def ln_by_breaks(rep: dict) -> pd.DataFrame:
+    """Ln(t) at every break rather than at the outputs only: each break adds one fragment and
+    the fibre length is conserved, so Ln = L_total / (n_0 + breaks so far), exactly (most
+    breaks fall within the first output interval, where lengths.csv has no row). Columns
+    ``time_s, n_fibres, Ln_mm``; kept in ``rep``."""
+    if "ln_by_breaks" not in rep:
+        ln = rep["lengths"]
+        n0 = int(ln["n_fibres"].iloc[0])
+        total = n0 * float(ln["Ln_mm"].iloc[0])
+        bt = np.sort(rep["breaks"]["time_s"].to_numpy(float))
+        n = n0 + np.arange(len(bt) + 2)
+        n[-1] = n[-2]  # the run's end: no break
+        t = np.concatenate([[0.0], bt, [float(ln["time_s"].iloc[-1])]])
+        df = pd.DataFrame({"time_s": t, "n_fibres": n, "Ln_mm": total / n})
+        rep["ln_by_breaks"] = df.drop_duplicates("time_s", keep="last").reset_index(drop=True)
+    return rep["ln_by_breaks"]
+
+
+def _band(ax, reps: list[dict], col: str, table=None, **kw):
+    """Seed mean as a step curve, the seeds' min-max as a shaded band (none for one seed).
+    ``table`` (a rep -> DataFrame with ``time_s`` and ``col``): by default Ln at every break
+    (:func:`ln_by_breaks`), the other columns at the outputs of lengths.csv."""
+    if table is None:
+        table = ln_by_breaks if col == "Ln_mm" else (lambda p: p["lengths"])
     frames = [f for f in (table(p) for p in reps) if f is not None]
     if not frames:
         return

@@ -105,7 +105,21 @@ def test_run_and_report_through_the_sweep_on_a_shrunken_cell(tmp_path):
     for row in trend.itertuples():
         d = dirs[f"rc{row.critical_radius_um}_A{row.A_mN}"][row.replicate]
         assert row.breaks_total == json.loads((d / "summary.json").read_text())["n_breaks"]
-    # orientation derived from each dump, kept beside it; a trace-1 tensor
+    # Ln at every break (the plots' curve: L_total / fragments) agrees with lengths.csv (the
+    # fragments of the topology) at every output
+    import sys
+
+    sys.path.insert(0, str(ROOT / "studies"))
+    from paper_report import at, ln_by_breaks, load_point
+
+    for lab in grid_labels:
+        for d in dirs[lab][:2]:
+            rep = load_point(d)
+            fine = ln_by_breaks(rep)
+            assert len(fine) > len(rep["lengths"]) or len(rep["breaks"]) == 0
+            for t, ln in zip(rep["lengths"].time_s, rep["lengths"].Ln_mm):
+                assert at(fine, t, "Ln_mm") == pytest.approx(ln, rel=1e-8)
+    # orientation written by each run; a trace-1 tensor
     state = pd.read_csv(tmp_path / "out" / "fig07_08_grid" / "state.csv")
     assert len(state.groupby(["point", "replicate"])) == 18
     assert np.allclose(state.a_xx + state.a_yy + state.a_zz, 1.0, atol=1e-4)
