@@ -267,6 +267,11 @@ def _grid(reps, params, out, md, trends, plt):
         if lo:
             trends.append(_trend_line(f"larger R_c breaks faster (Fig. 7, A = {a} mN)", paired(ln_end(lo, a), ln_end(hi, a)),
                                       f"Ln(R_c {lo}) - Ln(R_c {hi}) at {t_end:g} s"))
+            # the same without the packing's burst (its joints bent past l/R_c go at the first checks)
+            late = lambda rc: by_rep(g(rc, a), lambda p: breaks_before(p, t_end) - breaks_before(p, BURST_S))  # noqa: E731
+            trends.append(_trend_line(f"...after the packing's burst (A = {a} mN)", paired(late(hi), late(lo)),
+                                      f"breaks in {BURST_S * 1e3:g} ms - {t_end:g} s, R_c {hi} minus R_c {lo}",
+                                      unit="breaks"))
     for rc in RCS:  # a larger A breaks faster
         lo, hi = next(((x, y) for x, y in ((250, 750), (250, 500), (500, 750)) if g(rc, x) and g(rc, y)), (None, None))
         if lo:
