@@ -222,7 +222,7 @@ BURST_S = 1.5e-3
 
 def _trend_line(claim: str, d: Estimate, what: str, unit: str = "mm") -> dict:
     return {"paper's claim": claim, "measure (paired by packing)": what,
-            "difference": d.text(3, unit), "verdict": verdict(d)}
+            "difference": d.text(1 if unit == "breaks" else 3, unit), "verdict": verdict(d)}
 
 
 # ------------------------------------------------------------------------------------ sections
