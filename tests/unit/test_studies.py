@@ -112,13 +112,16 @@ def test_run_and_report_through_the_sweep_on_a_shrunken_cell(tmp_path):
     sys.path.insert(0, str(ROOT / "studies"))
     from paper_report import at, ln_by_breaks, load_point
 
+    n_breaks = 0
     for lab in grid_labels:
         for d in dirs[lab][:2]:
             rep = load_point(d)
+            n_breaks += len(rep["breaks"])
             fine = ln_by_breaks(rep)
-            assert len(fine) > len(rep["lengths"]) or len(rep["breaks"]) == 0
+            assert fine["n_fibres"].iloc[-1] == rep["lengths"]["n_fibres"].iloc[-1] == 40 + len(rep["breaks"])
             for t, ln in zip(rep["lengths"].time_s, rep["lengths"].Ln_mm):
                 assert at(fine, t, "Ln_mm") == pytest.approx(ln, rel=1e-8)
+    assert n_breaks > 0
     # orientation written by each run; a trace-1 tensor
     state = pd.read_csv(tmp_path / "out" / "fig07_08_grid" / "state.csv")
     assert len(state.groupby(["point", "replicate"])) == 18
