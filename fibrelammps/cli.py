@@ -84,7 +84,7 @@ def _announce(sim, cfg, out) -> None:
 def _interrupted_run(out: Path, cfg) -> bool:
     """Whether ``out`` has an interrupted run to continue (says so); refuses other settings."""
     from . import checkpoint as ckpt
-    from .config import canonical_toml, flatten
+    from .config import flatten, same_settings
     from .rundir import find_partial
 
     found = find_partial(out)
@@ -96,7 +96,7 @@ def _interrupted_run(out: Path, cfg) -> bool:
         _say(f"{out}: an interrupted run without a checkpoint is there; starting it again")
         return False
     saved = (partial / "config.toml").read_text() if (partial / "config.toml").exists() else ""
-    if saved != cfg.to_toml() and canonical_toml(saved) != cfg.to_toml():
+    if not same_settings(saved, cfg):
         from .config import tomllib
 
         a, b = flatten(tomllib.loads(saved)) if saved else {}, flatten(tomllib.loads(cfg.to_toml()))

@@ -356,6 +356,13 @@ class Config:
         return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
+def same_settings(text: str, cfg: "Config") -> bool:
+    """Whether a saved config (TOML text) is ``cfg``: the same text, or the same once read
+    through this version's schema (:func:`canonical_toml`)."""
+    now = cfg.to_toml()
+    return text == now or canonical_toml(text) == now
+
+
 def canonical_toml(text: str) -> str | None:
     """A saved config (its TOML text) as this version writes it: keys added since it was saved
     take their defaults, so that a run interrupted before a new setting existed still matches

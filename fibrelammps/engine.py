@@ -20,7 +20,7 @@ from . import __version__
 from . import checkpoint as ckpt
 from . import templates as tpl
 from ._lammps import new_lammps
-from .config import Config, ConfigError, canonical_toml
+from .config import Config, ConfigError, same_settings
 from .diagnosis import SimulationUnstable, diagnose
 from .lock import RunLock
 from .model import Model, build_model
@@ -524,7 +524,7 @@ class Simulation:
         return ckpt.finish(self.rundir.path, state, root)
 
     def _restore(self, state: dict) -> None:
-        if state["config"] != self.cfg.to_toml() and canonical_toml(state["config"]) != self.cfg.to_toml():
+        if not same_settings(state["config"], self.cfg):
             raise ConfigError(f"{self.rundir.path}: its checkpoint was written with another config; resume it with "
                               f"'fibrelammps resume {self.rundir.final}' or start again with --force")
         self.started = state["started"]
