@@ -187,12 +187,12 @@ def cmd_bench(args) -> int:
 
     return run_bench(args.name, args.passthrough, out=args.out)
 def cmd_sweep(args) -> int:
-    from .sweep_exec import execute
+    from .sweep_exec import execute, parse_points
 
     return execute(args.sweep_file, out=args.out, executor=args.executor, jobs=args.jobs, ranks=args.ranks,
                    time_limit=args.time, partition=args.partition, account=args.account, mem_gb=args.mem_gb,
                    launcher=args.mpi_launcher, collect_only=args.collect, dry_run=args.dry_run,
-                   sets=parse_set(args.set), replicates=args.replicates)
+                   sets=parse_set(args.set), replicates=args.replicates, points=parse_points(args.points))
 
 
 def cmd_compare(args) -> int:
@@ -300,6 +300,8 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--collect", action="store_true", help="run nothing; write the table of the complete points")
     sw.add_argument("--replicates", type=int, default=None, metavar="N",
                     help="run only the first N replicates (packing seeds) of every point; the rest stay pending")
+    sw.add_argument("--points", default=None, metavar="LABEL,...",
+                    help="run only the points of these labels (comma-separated); the rest stay pending")
     sw.set_defaults(func=cmd_sweep)
     cp = sub.add_parser("compare", help="error metrics of a run or a sweep against an experiment's Ln, Lw")
     cp.add_argument("target", help="a run directory or a sweep directory")

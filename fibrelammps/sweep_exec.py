@@ -194,14 +194,26 @@ def default_jobs(executor: str, ranks: int) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, ranks))
 
 
+def parse_points(text: str | None) -> list[str] | None:
+    """``--points a,b``: the labels named (None: every point)."""
+    if text is None:
+        return None
+    labels = [t.strip() for t in text.split(",") if t.strip()]
+    if not labels:
+        raise ConfigError(f"--points {text!r}: expected point labels, comma-separated")
+    return labels
+
+
 def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str = "local", jobs: int | None = None,
             ranks: int = 1, time_limit: str = "24 h", partition: str | None = None, account: str | None = None,
             mem_gb: float | None = None, launcher: str | None = None, collect_only: bool = False,
-            dry_run: bool = False, sets: dict | None = None, replicates: int | None = None, say=print) -> int:
+            dry_run: bool = False, sets: dict | None = None, replicates: int | None = None,
+            points: list[str] | None = None, say=print) -> int:
     """``fibrelammps sweep``: run the points that are not complete, then write the tidy table.
 
     ``replicates``: run only the first N replicates of every point (the others stay pending and
-    do not count as failed); None runs all that the sweep file lists.
+    do not count as failed); None runs all that the sweep file lists. ``points``: run only the
+    points of these labels (the others stay pending, as above); None runs every point.
 
     Returns the exit status: 0 when every point is complete (or, with Slurm, submitted), 1 when
     some point failed.
@@ -224,16 +236,25 @@ def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str
     sweep = sw.load(sweep_file, sets)
     root = Path(out) if out else Path("runs") / "sweeps" / Path(sweep_file).stem
     root = root.absolute()
+    labels = list(dict.fromkeys(p.label for p in sweep.points))
+    unknown = [name for name in (points or []) if name not in labels]
+    if unknown:
+        raise ConfigError(f"--points: no point labelled {unknown[0]!r} in {Path(sweep_file).name}; "
+                          f"its points are {', '.join(labels)}")
     sw.assign_run_dirs(sweep, root)
     root.mkdir(parents=True, exist_ok=True)
+
+    def chosen(p) -> bool:
+        return (replicates is None or p.replicate < replicates) and (not points or p.label in points)
+
     # the first replicate of every point before the second: a sweep stopped early (a session's
     # end, a wall-time limit) then holds every point once (sorted is stable: the file's order within)
-    wanted = [p for p in sweep.points if replicates is None or p.replicate < replicates]
-    todo = sorted((p for p in wanted if sw.status(p.run_dir) != "complete"), key=lambda p: p.replicate)
-    n_labels = len({p.label for p in sweep.points})
-    say(f"sweep {sweep.path.name}: {n_labels} points x {sweep.replicates} replicates = {len(sweep.points)} runs in "
+    todo = sorted((p for p in sweep.points if chosen(p) and sw.status(p.run_dir) != "complete"),
+                  key=lambda p: p.replicate)
+    say(f"sweep {sweep.path.name}: {len(labels)} points x {sweep.replicates} replicates = {len(sweep.points)} runs in "
         f"{root}; {sum(sw.status(p.run_dir) == 'complete' for p in sweep.points)} complete, {len(todo)} to run"
-        + (f" (replicates 0-{replicates - 1} only)" if replicates is not None and replicates < sweep.replicates else ""))
+        + (f" (replicates 0-{replicates - 1} only)" if replicates is not None and replicates < sweep.replicates else "")
+        + (f" (points {', '.join(points)} only)" if points else ""))
     extra = {}
     if todo and not collect_only:
         configs = sw.write_configs(sweep, root)
@@ -284,7 +305,7 @@ def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str
     states = [sw.status(p.run_dir) for p in sweep.points]
     n_done = states.count("complete")
     say(f"table: {root / 'sweep.csv'} and sweep.parquet ({len(table)} rows, {n_done} of {len(states)} runs complete)")
-    bad = [(p, s) for p, s in zip(sweep.points, states) if s != "complete" and (replicates is None or p.replicate < replicates)]
+    bad = [(p, s) for p, s in zip(sweep.points, states) if s != "complete" and chosen(p)]
     for p, s in bad[:10]:
         say(f"  {p.label} replicate {p.replicate}: {s} (log: {root / 'logs' / (p.name + '.log')})")
     return 0 if not bad or collect_only else 1

@@ -9,7 +9,8 @@ Each study is a sweep file in ``studies/sweeps/`` (Table 2 is ``table2.toml``) o
 ``studies/paper_scaled.toml``, run by ``fibrelammps sweep`` into ``runs/paper/work/<study>/``
 (one hash-named run directory per point, ``sweep.json`` mapping the point labels to them);
 ``--set`` shrinks every point (a test's small cell; ``report`` needs the same ``--set`` to find
-them), ``--replicates N`` runs only the first N packing seeds, ``--executor slurm`` and the
+them), ``--replicates N`` runs only the first N packing seeds, ``--points a,b`` only the points
+of those labels, ``--executor slurm`` and the
 other sweep options pass through. ``report`` reads the run directories' ``lengths.csv``,
 ``breaks.csv``, ``contacts.csv``, ``orientation.csv`` (written by the run; derived from the dump
 for runs older than that) and ``summary.json``: the dump is not committed, the small tables are.
@@ -76,8 +77,9 @@ def run_dirs(work: Path = WORK, sets: dict | None = None) -> dict[str, list[Path
 
 
 def cmd_run(args) -> int:
+    from fibrelammps import sweep as sw
     from fibrelammps.config import ConfigError, parse_set
-    from fibrelammps.sweep_exec import execute
+    from fibrelammps.sweep_exec import execute, parse_points
 
     names = args.studies or list(STUDIES)
     bad = [n for n in names if n not in STUDIES]
@@ -86,9 +88,18 @@ def cmd_run(args) -> int:
         return 2
     failed = 0
     try:
-        for n in names:
+        sets = parse_set(args.set)
+        wanted = parse_points(args.points)
+        chosen = {n: None for n in names}
+        if wanted:  # each study runs the labels that are its own; a label in none of them is an error
+            labels = {n: [p.label for p in sw.load(STUDY_FILES[n], sets).points] for n in names}
+            unknown = [w for w in wanted if not any(w in lab for lab in labels.values())]
+            if unknown:
+                raise ConfigError(f"--points: no point labelled {unknown[0]!r} in the studies {', '.join(names)}")
+            chosen = {n: [w for w in wanted if w in labels[n]] for n in names if set(wanted) & set(labels[n])}
+        for n, points in chosen.items():
             rc = execute(STUDY_FILES[n], out=args.work / n, executor=args.executor, jobs=args.jobs,
-                         ranks=args.ranks, sets=parse_set(args.set), replicates=args.replicates)
+                         ranks=args.ranks, sets=sets, replicates=args.replicates, points=points)
             if rc >= 128:  # stopped (park, Ctrl-C): the next study does not start
                 return rc
             failed += rc
@@ -177,6 +188,8 @@ def main(argv=None) -> int:
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override at every point")
     r.add_argument("--replicates", type=int, default=None, metavar="N",
                    help="run only the first N packing seeds of each point (default: all the sweep file lists)")
+    r.add_argument("--points", default=None, metavar="LABEL,...",
+                   help="run only these points of the studies named (comma-separated labels of their sweep files)")
     r.set_defaults(func=cmd_run)
     pk = sub.add_parser("park", help="stop the running studies with checkpoints and stage what a commit carries")
     pk.add_argument("--stage", action="store_true", help="git add -f the interrupted runs' carry files")

@@ -196,6 +196,33 @@ def test_the_first_replicate_of_every_point_runs_first_and_replicates_limits(tmp
     assert "(replicates 0-0 only)" in capsys.readouterr().out
     assert main(["sweep", str(f), "--out", str(out), "--replicates", "0"]) == 2
 
+
+def test_points_runs_only_the_labels_named_and_names_the_labels_on_a_typo(tmp_path, capsys):
+    """--points a,b leaves the other points pending (not failed); an unknown label is a one-line
+    error that lists the sweep's labels, and nothing is run or written."""
+    f = tmp_path / "tiny.toml"
+    f.write_text(TINY)
+    out = tmp_path / "out"
+    s = sw.load(f)
+    sw.assign_run_dirs(s, out)
+    labels = [p.label for p in s.points]
+    assert sorted(set(labels)) == ["rc300", "rc550"]
+    assert main(["sweep", str(f), "--out", str(out), "--dry-run", "--points", "rc550"]) == 0
+    lines = (out / "commands.txt").read_text().splitlines()
+    assert sorted(next(p for p in s.points if p.run_dir.name in c).replicate for c in lines) == [0, 1]
+    assert all(any(p.run_dir.name in c for p in s.points if p.label == "rc550") for c in lines)
+    assert "(points rc550 only)" in capsys.readouterr().out
+    assert main(["sweep", str(f), "--out", str(out), "--dry-run", "--points", "rc550, rc300", "--replicates", "1"]) == 0
+    lines = (out / "commands.txt").read_text().splitlines()
+    assert sorted(next(p for p in s.points if p.run_dir.name in c).label for c in lines) == ["rc300", "rc550"]
+    before = sorted(x.name for x in out.iterdir())
+    capsys.readouterr()
+    assert main(["sweep", str(f), "--out", str(out), "--points", "rc350"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--points" in err[0] and "'rc350'" in err[0] and "rc300, rc550" in err[0]
+    assert sorted(x.name for x in out.iterdir()) == before
+    assert main(["sweep", str(f), "--out", str(out), "--points", " , "]) == 2
+
 @pytest.mark.skipif(not MPIRUN.exists() and not shutil.which("mpirun"), reason="no mpirun")
 def test_ranks_per_point_run_under_mpirun(tmp_path):
     f = tmp_path / "one.toml"

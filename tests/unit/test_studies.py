@@ -155,3 +155,22 @@ def test_park_names_each_interrupted_runs_checkpoint_and_tables_but_not_its_bulk
     carried = {Path(p).relative_to(part).as_posix() for p in line.split(" -- ")[1].split()}
     assert carried == {"lengths.csv", "summary.json", "config.toml", "checkpoint/lammps.restart", "checkpoint/COMPLETE"}
     assert "t = 0.25 s" in said and "couette-bbbb.partial: no complete checkpoint to carry" in said
+
+
+def test_points_go_to_the_studies_that_hold_them(tmp_path, monkeypatch, capsys):
+    """``run --points`` hands each study only its own labels, skips a study that holds none of
+    them, and stops with a one-line error (exit 2, nothing run) on a label no study named holds."""
+    import fibrelammps.sweep_exec as se
+
+    calls = []
+    monkeypatch.setattr(se, "execute", lambda path, **kw: calls.append((Path(path).stem, kw["points"])) or 0)
+    mod = _studies()
+    argv = ["--work", str(tmp_path / "work"), "--out", str(tmp_path / "out"), "run"]
+    studies = ["fig07_08_grid", "fig10_11_relaxation", "fig06_empirical_A"]
+    assert mod.main(argv + studies + ["--points", "rc300_A250,ramp_rc200_A500,rc200_A500"]) == 0
+    assert calls == [("table2", ["rc300_A250", "rc200_A500"]), ("fig10_11_relaxation", ["ramp_rc200_A500"])]
+    calls.clear()
+    assert mod.main(argv + studies[:1] + ["--points", "ramp_rc200_A500"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert calls == [] and len(err) == 1 and "'ramp_rc200_A500'" in err[0] and "fig07_08_grid" in err[0]
+    assert mod.main(argv + studies[:1]) == 0 and calls == [("table2", None)]
