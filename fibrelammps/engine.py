@@ -238,7 +238,8 @@ class Simulation:
             return
         self.warned.add(kind)
         self.messages.append(msg)
-        warnings.warn(msg, stacklevel=3)
+        if self.rundir.rank == 0:  # every rank sees the same problem; one says it
+            warnings.warn(msg, stacklevel=3)
 
     def contact_dt_limit(self) -> float | None:
         """The contact step limit measured at the last output, s (None without contacts)."""
@@ -283,7 +284,7 @@ class Simulation:
         else:
             self.write_inputs(folder)
         self.commits = [*self.commits, commit_now]
-        for w in self.messages if found is None else self.model.timestep.warnings:
+        for w in (self.messages if found is None else self.model.timestep.warnings) if self.rundir.rank == 0 else []:
             warnings.warn(w, stacklevel=3)
         status = "failed"
         self._t_session = t0 = time.perf_counter()

@@ -33,6 +33,21 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")
 
 
+def read_host_pid(path: Path) -> tuple[str, int] | None:
+    """The ``host pid`` a lock or pid file names (None: no such file, or not that form)."""
+    try:
+        host, pid = Path(path).read_text().split()[:2]
+        return host, int(pid)
+    except (OSError, ValueError):
+        return None
+
+
+def live_local_pid(path: Path) -> int | None:
+    """The pid a ``host pid`` file names when it is a live process of this host, else None."""
+    named = read_host_pid(path)
+    return named[1] if named is not None and named[0] == socket.gethostname() and _alive(named[1]) else None
+
+
 class RunLock:
     """The lock of one run directory.
 
@@ -53,11 +68,7 @@ class RunLock:
         self.held = False
 
     def _holder(self) -> tuple[str, int] | None:
-        try:
-            host, pid = self.path.read_text().split()[:2]
-            return host, int(pid)
-        except (OSError, ValueError):
-            return None
+        return read_host_pid(self.path)
 
     def mark_ready(self) -> None:
         """Rank 0: the run directory is in place; the other ranks may enter it."""
@@ -168,10 +179,9 @@ def signal_holder(run_dir: Path, sig: int) -> list[int]:
     process itself, or under mpirun each of its ranks (the lock names their launcher, which
     would end the ranks without their checkpoint). Returns the pids signalled (none when the
     lock is free, stale or held on another host)."""
-    holder = RunLock(run_dir)._holder()
-    if holder is None or holder[0] != socket.gethostname() or not _alive(holder[1]):
+    pid = live_local_pid(RunLock(run_dir).path)
+    if pid is None:
         return []
-    pid = holder[1]
     targets = [pid] if _is_run_process(pid) else [c for c in _children(pid) if _is_run_process(c)]
     sent = []
     for t in targets:
@@ -185,5 +195,5 @@ def signal_holder(run_dir: Path, sig: int) -> list[int]:
 
 def held(run_dir: Path) -> bool:
     """Whether a live job holds the run directory's lock (one held on another host counts)."""
-    holder = RunLock(run_dir)._holder()
+    holder = read_host_pid(RunLock(run_dir).path)
     return holder is not None and (holder[0] != socket.gethostname() or _alive(holder[1]))

@@ -75,15 +75,9 @@ def _pid_file(root: Path) -> Path:
 
 def sweep_process(root: Path) -> int | None:
     """The pid of a local sweep running in ``root`` on this host (None when there is none)."""
-    import socket
+    from .lock import live_local_pid
 
-    from .lock import _alive
-
-    try:
-        host, pid = _pid_file(root).read_text().split()[:2]
-    except (OSError, ValueError):
-        return None
-    return int(pid) if host == socket.gethostname() and _alive(int(pid)) else None
+    return live_local_pid(_pid_file(root))
 
 
 def run_local(jobs: list[PointJob], root: Path, parallel: int, timeout_min: float, say=print) -> list[int]:

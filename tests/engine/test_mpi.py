@@ -176,3 +176,19 @@ def test_the_cli_prints_its_result_line_on_two_ranks(tmp_path):
                        env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert r.returncode == 0, r.stderr[-3000:]
     assert "done:" in r.stdout and "rank 0 still here" in r.stdout
+
+
+def test_a_warning_is_said_once_on_two_ranks(tmp_path):
+    """Every rank meets the same problem, and one of them says it (each rank printed each
+    warning: twice on 2 ranks). The step here is above the accuracy limit of the shear rate."""
+    cmd = [str(MPIRUN if MPIRUN.exists() else shutil.which("mpirun")), "-np", "2", sys.executable, "-m",
+           "fibrelammps.cli", "run", "couette", "--quiet", "--out", str(tmp_path / "run"),
+           "--set", "run.duration=0.002 s", "--set", "run.output_interval=0.001 s",
+           "--set", "numerics.integrator=implicit", "--set", "run.timestep=2e-4 s"]
+    r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                       env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert r.returncode == 0, r.stderr[-3000:]
+    said = [line for line in r.stderr.splitlines() if "exceeds the accuracy limit" in line]
+    assert len(said) == 1, r.stderr[-3000:]
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert any("exceeds the accuracy limit" in m for m in summary["messages"])

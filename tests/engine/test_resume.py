@@ -301,6 +301,34 @@ def test_a_stale_lock_is_taken_over_with_a_note(tmp_path):
     assert not (tmp_path / ".run.lock").exists()
 
 
+def test_a_host_pid_file_names_a_live_process_only_on_its_host(tmp_path):
+    """The one reading of a lock or a sweep's pid file: a live process of this host; not a
+    finished one (nor a zombie its parent has not reaped), another host's, or garbage."""
+    from fibrelammps.lock import live_local_pid, read_host_pid
+
+    f = tmp_path / "pid"
+    host = socket.gethostname()
+    assert live_local_pid(f) is None and read_host_pid(f) is None  # no file
+    f.write_text(f"{host} {os.getpid()}\n")
+    assert live_local_pid(f) == os.getpid()
+    f.write_text(f"{host} {os.getpid()} ready\n")  # the lock's own third word
+    assert live_local_pid(f) == os.getpid()
+    f.write_text(f"not-{host} {os.getpid()}\n")
+    assert live_local_pid(f) is None and read_host_pid(f) == (f"not-{host}", os.getpid())
+    zombie = subprocess.Popen([sys.executable, "-c", "pass"])
+    for _ in range(200):  # exited, not reaped yet
+        if Path(f"/proc/{zombie.pid}/stat").read_text().rsplit(")", 1)[1].split()[0] == "Z":
+            break
+        time.sleep(0.02)
+    f.write_text(f"{host} {zombie.pid}\n")
+    assert live_local_pid(f) is None
+    zombie.wait()
+    assert live_local_pid(f) is None
+    for junk in ("", "one-word\n", f"{host} pid\n"):
+        f.write_text(junk)
+        assert live_local_pid(f) is None and read_host_pid(f) is None
+
+
 # ---------------------------------------------------- an operation of our own
 class Stopper(Operation):
     """Sends this process SIGTERM at one step (a signal at a known moment)."""

@@ -1,6 +1,7 @@
 """The paper study's points (studies/paper.py) are valid configs of the intended cell."""
 
 import importlib.util
+import json
 from pathlib import Path
 
 import numpy as np
@@ -174,3 +175,45 @@ def test_points_go_to_the_studies_that_hold_them(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert calls == [] and len(err) == 1 and "'ramp_rc200_A500'" in err[0] and "fig07_08_grid" in err[0]
     assert mod.main(argv + studies[:1]) == 0 and calls == [("table2", None)]
+
+
+def test_park_stops_a_run_that_no_sweep_started_with_its_checkpoint(tmp_path, capsys):
+    """A study point run by hand (``fibrelammps run`` on 2 ranks, no sweep above it): ``park``
+    signals its ranks through its lock, once, not their launcher; the run checkpoints and
+    stops, and park names the checkpoint to carry."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+    import time
+
+    mod = _studies()
+    grid = tmp_path / "work" / "fig07_08_grid"
+    grid.mkdir(parents=True)
+    run = grid / "couette-lone"
+    mpirun = Path(sys.executable).with_name("mpirun")
+    if not mpirun.exists() and not shutil.which("mpirun"):
+        pytest.skip("no mpirun")
+    sets = ["fibres.count=40", "fibres.length=0.3 mm", "contact.A=100 mN", "numerics.safety=0.25",
+            "run.duration=0.05 s", "run.output_interval=0.005 s"]
+    cmd = [str(mpirun if mpirun.exists() else shutil.which("mpirun")), "-np", "2", sys.executable, "-m",
+           "fibrelammps.cli", "run", "couette", "--quiet", "--out", str(run), *[a for s in sets for a in ("--set", s)]]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            env={**os.environ, "OMP_NUM_THREADS": "1"})
+    lengths = grid / ".couette-lone.partial" / "lengths.csv"
+    t0 = time.time()
+    while time.time() - t0 < 180 and proc.poll() is None:  # until it is past its start
+        if lengths.exists() and len(lengths.read_text().splitlines()) >= 3:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, proc.communicate()[0][-2000:]
+    assert mod.main(["--work", str(tmp_path / "work"), "park", "--wait", "120"]) == 0
+    said = capsys.readouterr().out
+    out = proc.communicate(timeout=60)[0]
+    assert proc.returncode == 143, out[-2000:]
+    assert "asked the run couette-lone to stop" in said and "asked the sweep" not in said
+    summary = json.loads((grid / ".couette-lone.partial" / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["mpi_ranks"] == 2
+    line = next(ln for ln in said.splitlines() if ln.startswith("to carry them:"))
+    assert "checkpoint/lammps.restart" in line and "traj.lammpsdump" not in line
+    assert not list(grid.glob(".*.lock"))
