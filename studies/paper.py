@@ -198,6 +198,9 @@ def main(argv=None) -> int:
     rep = sub.add_parser("report", help="tables and plots from the run directories")
     rep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="the overrides the runs were made with (run --set), to find their directories")
+    rep.add_argument("--experiment", default=None, metavar="CSV",
+                     help="the Couette experiment's lengths over time ('time [s], Ln [mm], Lw [mm]'; "
+                          "README 'Experiments'): overlaid on the plots and compared with every point")
     rep.set_defaults(func=_report)
     args = p.parse_args(argv)
     return args.func(args)
@@ -209,12 +212,15 @@ def _report(args) -> int:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     from paper_report import report
 
+    from fibrelammps.experiment import load_experiment
+
     try:
         dirs = run_dirs(args.work, parse_set(args.set))
+        exp = load_experiment(args.experiment) if args.experiment else None
     except ConfigError as exc:
         print(f"paper.py: error: {exc}", file=sys.stderr)
         return 2
-    return report(STUDIES, dirs, args.out)
+    return report(STUDIES, dirs, args.out, exp)
 
 
 if __name__ == "__main__":

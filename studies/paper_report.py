@@ -176,6 +176,20 @@ def _axes_lengths(ax, col="Ln_mm"):
     ax.grid(alpha=0.3)
 
 
+def _overlay(ax, exp, col: str) -> None:
+    """The user's Couette experiment on a length axis, at its times within the curves drawn."""
+    q = col.split("_")[0]
+    lines = [ln for ln in ax.get_lines() if len(ln.get_xdata())]
+    if exp is None or q not in exp.values or not lines:
+        return
+    t_max = max(float(np.max(ln.get_xdata())) for ln in lines)
+    m = exp.time_s <= t_max + 1e-9
+    if m.any():
+        sd = exp.sd.get(q)
+        ax.errorbar(exp.time_s[m], exp.values[q][m], yerr=None if sd is None else sd[m], fmt="o" if q == "Ln" else "s",
+                    color="k", mfc="none", ms=5, capsize=2, label=f"experiment, ${q[0]}_{q[1]}$")
+
+
 def _params(overrides: dict) -> dict:
     """The overridden physics of a point as labelled columns."""
     out = {}
@@ -226,7 +240,7 @@ def _trend_line(claim: str, d: Estimate, what: str, unit: str = "mm") -> dict:
 
 
 # ------------------------------------------------------------------------------------ sections
-def _grid(reps, params, out, md, trends, plt):
+def _grid(reps, params, out, md, trends, plt, exp=None):
     """Figs. 7/8: the 3 x 3 grid of R_c against A, 5 s each."""
     g = lambda rc, a: reps.get(f"rc{rc}_A{a}", [])  # noqa: E731
     have = [(rc, a) for rc in RCS for a in AS if g(rc, a)]
@@ -291,6 +305,7 @@ def _grid(reps, params, out, md, trends, plt):
                     rc, a = (i, o) if key == "A" else (o, i)
                     _band(ax, g(rc, a), "Ln_mm", label=f"$R_c$ = {rc} µm" if key == "A" else f"A = {a} mN")
                 ax.set_title(f"A = {o} mN" if key == "A" else f"$R_c$ = {o} µm")
+                _overlay(ax, exp, "Ln_mm")
                 _axes_lengths(ax)
                 if ax.get_legend_handles_labels()[0]:
                     ax.legend(fontsize=8)
@@ -335,7 +350,7 @@ def _grid(reps, params, out, md, trends, plt):
         md.append(md_table(pd.DataFrame(srows)) + "\n")
 
 
-def _fig06(reps, md, trends, plt, out):
+def _fig06(reps, md, trends, plt, out, exp=None):
     p6, p500 = reps.get("rc200_A1665", []), reps.get("rc200_A500", [])
     if not p6:
         return
@@ -359,6 +374,8 @@ def _fig06(reps, md, trends, plt, out):
         for lab, ps, c in (("A = 1665 mN", p6, "C3"), ("A = 500 mN", p500, "C0")):
             _band(ax, ps, "Ln_mm", color=c, label=f"$L_n$, {lab}")
             _band(ax, ps, "Lw_mm", color=c, ls="--", label=f"$L_w$, {lab}")
+        _overlay(ax, exp, "Ln_mm")
+        _overlay(ax, exp, "Lw_mm")
         _axes_lengths(ax)
         ax.set_ylabel("fibre length [mm]")
         ax.set_title("Fig. 6: empirical A, $R_c$ = 200 µm")
@@ -369,7 +386,7 @@ def _fig06(reps, md, trends, plt, out):
         plt.close(fig)
 
 
-def _fig10_11(reps, md, trends, plt, out):
+def _fig10_11(reps, md, trends, plt, out, exp=None):
     g = lambda rc: reps.get(f"rc{rc}_A500", [])  # noqa: E731
     ramp = {rc: reps.get(f"ramp_rc{rc}_A500", []) for rc in RCS}
     if not any(ramp.values()):
@@ -401,6 +418,7 @@ def _fig10_11(reps, md, trends, plt, out):
         for rc, c in zip(RCS, ("C0", "C1", "C2")):
             _band(axs[0], ramp[rc], "Ln_mm", color=c, label=f"$R_c$ = {rc} µm, ramp")
             _band(axs[0], g(rc), "Ln_mm", color=c, ls=":", label=f"$R_c$ = {rc} µm, no ramp")
+        _overlay(axs[0], exp, "Ln_mm")
         _axes_lengths(axs[0])
         axs[0].set_title("Fig. 10: A = 500 mN")
         axs[0].legend(fontsize=7)
@@ -408,6 +426,8 @@ def _fig10_11(reps, md, trends, plt, out):
                             (g(200), ":", "no ramp")):
             _band(axs[1], ps, "Ln_mm", color="C0", ls=ls, label=f"$L_n$, {lab}")
             _band(axs[1], ps, "Lw_mm", color="C3", ls=ls, label=f"$L_w$, {lab}")
+        _overlay(axs[1], exp, "Ln_mm")
+        _overlay(axs[1], exp, "Lw_mm")
         _axes_lengths(axs[1])
         axs[1].set_ylabel("fibre length [mm]")
         axs[1].set_title("Fig. 11: $R_c$ = 200 µm, A = 500 mN")
@@ -417,7 +437,7 @@ def _fig10_11(reps, md, trends, plt, out):
         plt.close(fig)
 
 
-def _fig14_15(reps, studies, md, trends, plt, out):
+def _fig14_15(reps, studies, md, trends, plt, out, exp=None):
     """Figs. 14/15: ramp + probabilistic breakage, both readings of eq. 17; the break radii over
     the first 60 s against eq. 17's strength distribution (the loop test's, Fig. 4)."""
     readings = {lab: reps.get(lab, []) for lab in ("ramp_prob_m15_A500", "ramp_prob_m15_A500_per_check")}
@@ -471,6 +491,8 @@ def _fig14_15(reps, studies, md, trends, plt, out):
         for (lab, ps), c in zip([*readings.items(), ("ramp_rc200_A500", crit)], ("C0", "C1", "C7")):
             _band(axs[0], ps, "Ln_mm", color=c, label=f"$L_n$, {name.get(lab, 'critical 200 µm, ramp')}")
             _band(axs[0], ps, "Lw_mm", color=c, ls="--", label=f"$L_w$, {name.get(lab, 'critical 200 µm, ramp')}")
+        _overlay(axs[0], exp, "Ln_mm")
+        _overlay(axs[0], exp, "Lw_mm")
         _axes_lengths(axs[0])
         axs[0].set_ylabel("fibre length [mm]")
         axs[0].set_title("Fig. 14")
@@ -486,6 +508,40 @@ def _fig14_15(reps, studies, md, trends, plt, out):
         fig.tight_layout()
         fig.savefig(out / "fig14_15_probabilistic" / "fig14_15.png", dpi=110)
         plt.close(fig)
+
+
+def _experiment(reps, studies, exp, md, out) -> None:
+    """Every complete point against the user's Couette experiment, on the experiment's times
+    within its runs: RMSE and mean relative error of the seed-mean curve (lengths.csv, linear
+    between outputs, as ``fibrelammps compare``), and the range of the seeds' own RMSE."""
+    from fibrelammps.experiment import errors, model_at
+
+    study_of = {lab: name for name, spec in studies.items() for lab in spec}
+    rows = []
+    for lab, ps in reps.items():
+        if not ps:
+            continue
+        t = exp.time_s[exp.time_s <= end_time(ps) + 1e-9]
+        if not len(t):
+            continue
+        row = {"study": study_of[lab], "point": lab, "seeds": len(ps), "times compared": len(t), "up to [s]": float(t[-1])}
+        for q in exp.quantities:
+            measured = exp.values[q][: len(t)]
+            curves = np.array([model_at(p["lengths"], t, q) for p in ps])
+            rmse, mre = errors(curves.mean(axis=0), measured)
+            per = [errors(c, measured)[0] for c in curves]
+            row[f"RMSE {q} [mm]"], row[f"mean rel. error {q} [%]"] = rmse, 100.0 * mre
+            row[f"RMSE {q} of each seed [mm]"] = f"{min(per):.3f}-{max(per):.3f}"
+        rows.append(row)
+    md.append(f"## Against the Couette experiment (`{Path(exp.source).name}`)\n")
+    if not rows:
+        md.append(f"No complete run reaches the experiment's first time ({exp.time_s[0]:g} s).\n")
+        return
+    tab = pd.DataFrame(rows)
+    tab.to_csv(out / "experiment_errors.csv", index=False, float_format="%.4g")
+    md.append("Seed-mean curve against the measured lengths at the experiment's times within each point's runs "
+              "(`experiment_errors.csv`; the plots overlay the measurements).\n")
+    md.append(md_table(tab) + "\n")
 
 
 def _cost(reps, studies, md, out):
@@ -508,9 +564,11 @@ def _cost(reps, studies, md, out):
               + f". Total: {cost['wall_s'].sum() / 3600:.2f} h.\n")
 
 
-def report(studies: dict, dirs: dict, out: Path) -> int:
+def report(studies: dict, dirs: dict, out: Path, experiment=None) -> int:
     """Tables and plots of the studies ({study: {label: overrides}}) from the run directories
-    ``dirs`` ({label: [run directory of each replicate]}) into ``out``."""
+    ``dirs`` ({label: [run directory of each replicate]}) into ``out``; ``experiment`` (a
+    :class:`fibrelammps.experiment.Experiment`, the user's Couette measurements) is overlaid on
+    the length plots and compared with every point."""
     plt = _plt()
     out.mkdir(parents=True, exist_ok=True)
     labels = [lab for s in studies.values() for lab in s]
@@ -526,10 +584,12 @@ def report(studies: dict, dirs: dict, out: Path) -> int:
         got = {lab: reps[lab] for lab in spec if reps[lab]}
         if got:
             write_study_tables(got, out / name, params)
-    _grid(reps, params, out, md, trends, plt)
-    _fig06(reps, md, trends, plt, out)
-    _fig10_11(reps, md, trends, plt, out)
-    _fig14_15(reps, studies, md, trends, plt, out)
+    _grid(reps, params, out, md, trends, plt, experiment)
+    _fig06(reps, md, trends, plt, out, experiment)
+    _fig10_11(reps, md, trends, plt, out, experiment)
+    _fig14_15(reps, studies, md, trends, plt, out, experiment)
+    if experiment is not None:
+        _experiment(reps, studies, experiment, md, out)
     _cost(reps, studies, md, out)
     done = [p for ps in reps.values() for p in ps]
     if not done:

@@ -131,6 +131,26 @@ def test_run_and_report_through_the_sweep_on_a_shrunken_cell(tmp_path):
     assert all((d[r] / "orientation.csv").exists() for lab, d in dirs.items() if lab in grid_labels for r in (0, 1))
     trends = pd.read_csv(tmp_path / "out" / "trend_table.csv")
     assert any(trends["paper's claim"].str.startswith("larger R_c breaks faster"))
+    # a user's Couette experiment (in its own units) overlaid and compared with every point
+    exp = tmp_path / "couette.csv"
+    exp.write_text("time [ms], Ln [um], Lw [um]\n0, 300, 300\n0.5, 290, 296\n0.9, 270, 290\n5, 200, 250\n")
+    before = (tmp_path / "out" / "RESULTS.md").read_text()
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time [ms], Ln [kg]\n0, 1\n")
+    assert mod.main(argv + ["report", *sets, "--experiment", str(bad)]) == 2
+    assert (tmp_path / "out" / "RESULTS.md").read_text() == before  # nothing rewritten
+    assert mod.main(argv + ["report", *sets, "--experiment", str(exp)]) == 0
+    results = (tmp_path / "out" / "RESULTS.md").read_text()
+    assert "## Against the Couette experiment (`couette.csv`)" in results
+    errs = pd.read_csv(tmp_path / "out" / "experiment_errors.csv")
+    assert sorted(errs.point) == sorted(grid_labels + ["rc200_A1665"])
+    assert (errs["times compared"] == 3).all() and np.allclose(errs["up to [s]"], 0.9e-3)  # not the 5 ms row
+    row = errs.set_index("point").loc["rc200_A500"]
+    t, ln_exp, lw_exp = np.array([0, 0.5e-3, 0.9e-3]), np.array([0.3, 0.29, 0.27]), np.array([0.3, 0.296, 0.29])
+    runs = [pd.read_csv(d / "lengths.csv") for d in dirs["rc200_A500"][:2]]
+    for q, measured in (("Ln", ln_exp), ("Lw", lw_exp)):
+        mean = np.mean([np.interp(t, r.time_s, r[f"{q}_mm"]) for r in runs], axis=0)
+        assert row[f"RMSE {q} [mm]"] == pytest.approx(np.sqrt(np.mean((mean - measured) ** 2)), rel=1e-3, abs=1e-6)
 
 
 def test_park_names_each_interrupted_runs_checkpoint_and_tables_but_not_its_bulk(tmp_path, capsys):
