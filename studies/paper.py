@@ -40,6 +40,7 @@ STUDY_FILES = {
     "fig10_11_relaxation": SWEEPS / "fig10_11_relaxation.toml",
     "fig11_long": SWEEPS / "fig11_long.toml",
     "fig14_15_probabilistic": SWEEPS / "fig14_15_probabilistic.toml",
+    "fig12_loop_test": SWEEPS / "fig12_loop_test.toml",
 }
 # (speed against error of the implicit step on this cell: runs/paper/adaptive_step, step_bound,
 # solve_error, each against a 6e-5 s reference)
@@ -201,6 +202,9 @@ def main(argv=None) -> int:
     rep.add_argument("--experiment", default=None, metavar="CSV",
                      help="the Couette experiment's lengths over time ('time [s], Ln [mm], Lw [mm]'; "
                           "README 'Experiments'): overlaid on the plots and compared with every point")
+    rep.add_argument("--loop-radii", default=None, metavar="CSV",
+                     help="your loop test's break radii (a radius column with its unit, as fibrelammps "
+                          "fit-strength reads): fitted and drawn beside the virtual loop test (Fig. 12)")
     rep.set_defaults(func=_report)
     args = p.parse_args(argv)
     return args.func(args)
@@ -210,17 +214,24 @@ def _report(args) -> int:
     from fibrelammps.config import ConfigError, parse_set
 
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from paper_report import report
+    from paper_report import loop_range, report
 
+    from fibrelammps.analysis.strength_report import read_radii
     from fibrelammps.experiment import load_experiment
 
     try:
         dirs = run_dirs(args.work, parse_set(args.set))
         exp = load_experiment(args.experiment) if args.experiment else None
+        loops = read_radii(args.loop_radii)[0] if args.loop_radii else None
+        if loops is not None:
+            lo, hi = loop_range(STUDIES)
+            if loops.min() < lo or loops.max() > hi:
+                raise ConfigError(f"--loop-radii: the radii span {loops.min():.4g}-{loops.max():.4g} um, outside "
+                                  f"eq. 17's range {lo:g}-{hi:g} um (studies/sweeps/fig12_loop_test.toml)")
     except ConfigError as exc:
         print(f"paper.py: error: {exc}", file=sys.stderr)
         return 2
-    return report(STUDIES, dirs, args.out, exp)
+    return report(STUDIES, dirs, args.out, exp, None if loops is None else (loops, args.loop_radii))
 
 
 if __name__ == "__main__":

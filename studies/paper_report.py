@@ -510,6 +510,113 @@ def _fig14_15(reps, studies, md, trends, plt, out, exp=None):
         plt.close(fig)
 
 
+#: the paper's loop test (its ref. 28, Figs. 3-4): 48 loops, break radii 119-371 um, mean 204.6 um
+PAPER_LOOP = {"n": 48, "mean_um": 204.6}
+
+
+def loop_range(studies: dict) -> tuple[float, float]:
+    """The loop study's eq. 17 range (R_min, R_max), um."""
+    first = next(iter(studies["fig12_loop_test"].values()))
+    return tuple(float(first[k].split()[0]) for k in ("breakage.min_radius", "breakage.max_radius"))
+
+
+def _fig12(reps, studies, md, plt, out, loop_radii=None) -> None:
+    """Fig. 12: the virtual loop test's break radii on a Weibull probability plot, with eq. 17 at
+    the paper's m = 15 and at the m fitted to the paper's loop test; ``loop_radii`` (radii in um,
+    their source) a user's own loop test, fitted the same two ways."""
+    from fibrelammps.analysis.loop_law import LoopProfile, WeakestLink
+    from fibrelammps.analysis.strength_fit import fit_strength
+    from fibrelammps.analysis.strength_law import Eq17, m_from_mean
+    from fibrelammps.analysis.strength_report import weibull_axes, weibull_curve, weibull_ranks
+
+    spec = studies.get("fig12_loop_test", {})
+    got = {lab: reps[lab] for lab in spec if reps.get(lab)}
+    if not got:
+        return
+    rmin, rmax = loop_range(studies)
+    folder = out / "fig12_loop_test"
+    folder.mkdir(parents=True, exist_ok=True)
+
+    def fits(r, law):
+        f = fit_strength(r, law=law, r_min=rmin, r_max=rmax)
+        return f.m, f.m_ci, f.ks_pvalue
+
+    per_seed, rows, radii, profile = [], [], {}, None
+    for lab, ps in got.items():
+        m_in = float(spec[lab]["breakage.m"])
+        for p in ps:
+            r = pd.read_csv(p["dir"] / "break_radii.csv")["break_radius_um"].to_numpy(float)
+            prof = LoopProfile.read(p["dir"] / "loop_profile.csv")
+            # the loops are identical: the profile that reaches the smallest radius serves all
+            profile = prof if profile is None or prof.apex[-1] < profile.apex[-1] else profile
+            (mj, cj, kj), (mf, cf, kf) = fits(r, WeakestLink(prof)), fits(r, Eq17())
+            per_seed.append({"point": lab, "replicate": p["replicate"], "seed": p["seed"], "m_in": m_in,
+                             "loops": int(p["summary"]["n_fibres_initial"]), "broken": len(r),
+                             "mean_break_radius_um": r.mean(), "sd_break_radius_um": r.std(ddof=1),
+                             "m_per_joint": mj, "m_per_joint_lo": cj[0], "m_per_joint_hi": cj[1], "ks_p_per_joint": kj,
+                             "m_eq17_per_loop": mf, "m_eq17_per_loop_lo": cf[0], "m_eq17_per_loop_hi": cf[1],
+                             "ks_p_eq17_per_loop": kf})
+            radii.setdefault(lab, []).append(r)
+        mine = [q for q in per_seed if q["point"] == lab]
+        col = lambda k: [q[k] for q in mine]  # noqa: E731
+        rows.append({"loop test": f"model, m = {m_in:g} per joint", "seeds": len(ps),
+                     "loops broken": f"{sum(col('broken'))}/{sum(col('loops'))}",
+                     "mean break radius [um]": estimate(col("mean_break_radius_um")).text(1),
+                     "m fitted per joint (weakest link)": estimate(col("m_per_joint")).text(2),
+                     "m fitted per loop (eq. 17, the paper's reading)": estimate(col("m_eq17_per_loop")).text(2),
+                     "KS p per joint / per loop (median)": f"{np.median(col('ks_p_per_joint')):.2g} / "
+                                                            f"{np.median(col('ks_p_eq17_per_loop')):.2g}"})
+    pd.DataFrame(per_seed).to_csv(folder / "loop_fits.csv", index=False, float_format="%.5g")
+    wl = WeakestLink(profile)
+    m_loop, m_joint = m_from_mean(PAPER_LOOP["mean_um"], rmin, rmax), wl.m_for_mean(PAPER_LOOP["mean_um"], rmin, rmax)
+    rows.append({"loop test": f"the paper's ({PAPER_LOOP['n']} loops)", "seeds": "-", "loops broken": f"{PAPER_LOOP['n']}",
+                 "mean break radius [um]": f"{PAPER_LOOP['mean_um']:g}", "m fitted per joint (weakest link)": f"{m_joint:.2f}",
+                 "m fitted per loop (eq. 17, the paper's reading)": f"{m_loop:.2f}",
+                 "KS p per joint / per loop (median)": "- (radii not given)"})
+    if loop_radii is not None:
+        r, source = loop_radii
+        mf, cf, kf = fits(r, Eq17())
+        if r.min() >= profile.apex[-1]:
+            mj, cj, kj = fits(r, wl)
+            joint = f"{mj:.2f} [{cj[0]:.2f}, {cj[1]:.2f}]"
+        else:  # the weakest link needs the joints' radii down to the smallest break radius
+            joint, kj = f"- (the model's loops end at {profile.apex[-1]:.1f} um, above your smallest, {r.min():.1f})", np.nan
+        rows.append({"loop test": f"yours (`{Path(source).name}`)", "seeds": "-", "loops broken": f"{len(r)}",
+                     "mean break radius [um]": f"{r.mean():.1f}",
+                     "m fitted per joint (weakest link)": joint,
+                     "m fitted per loop (eq. 17, the paper's reading)": f"{mf:.2f} [{cf[0]:.2f}, {cf[1]:.2f}]",
+                     "KS p per joint / per loop (median)": f"{kj:.2g} / {kf:.2g}"})
+    md.append(f"## Fig. 12: the loop test and eq. 17 (R between {rmin:g} and {rmax:g} um)\n")
+    n_loops = sorted({q["loops"] for q in per_seed})
+    md.append(f"The virtual loop test (`loop-test`: {'/'.join(map(str, n_loops))} loops per seed pulled until each "
+              "breaks; its break radius is the loop's radius at the last check it was intact) against eq. 17 read two ways: as every joint's "
+              "strength (the shear runs' law: a loop breaks at the strongest of its few near-apex joints, the weakest "
+              "link) and as one strength per loop (the paper's fit to its loop test). m ± 95 % t interval over the "
+              "seeds; the paper's row from its mean alone (`loop_fits.csv` per seed).\n")
+    md.append(md_table(pd.DataFrame(rows)) + "\n")
+    if plt:
+        fig, ax = plt.subplots(figsize=(7.0, 5.0))
+        lo = rmin
+        for (lab, rs), c in zip(radii.items(), ("C0", "C1", "C2")):
+            m_in = float(spec[lab]["breakage.m"])
+            rr, y = weibull_ranks(np.concatenate(rs))
+            ax.plot(rr, y, "o", color=c, ms=2.5, alpha=0.6, label=f"model loops, m = {m_in:g} per joint (n = {len(rr)})")
+            ax.plot(*weibull_curve(wl, m_in, rmin, rmax, lo), "-", color=c, label=f"weakest link, m = {m_in:g}")
+        ax.plot(*weibull_curve(Eq17(), 15.0, rmin, rmax, lo), "--", color="C7", label="eq. 17 per loop, m = 15 (the paper's)")
+        ax.plot(*weibull_curve(Eq17(), m_loop, rmin, rmax, lo), ":", color="k",
+                label=f"eq. 17 per loop, m = {m_loop:.2f} (the paper's mean {PAPER_LOOP['mean_um']:g} µm)")
+        if loop_radii is not None:
+            rr, y = weibull_ranks(loop_radii[0])
+            ax.plot(rr, y, "ks", ms=4, mfc="none", label=f"your loop test (n = {len(rr)})")
+        ys = [y for ln in ax.get_lines() if ln.get_linestyle() == "None" for y in ln.get_ydata()]
+        if ys:  # the data's span: the laws' far tails would squeeze it
+            ax.set_ylim(min(ys) - 1.5, max(ys) + 0.8)
+        weibull_axes(ax, lo, rmax, "Fig. 12: loop-test break radii, Weibull probability plot")
+        fig.tight_layout()
+        fig.savefig(folder / "fig12_weibull.png", dpi=110)
+        plt.close(fig)
+
+
 def _experiment(reps, studies, exp, md, out) -> None:
     """Every complete point against the user's Couette experiment, on the experiment's times
     within its runs: RMSE and mean relative error of the seed-mean curve (lengths.csv, linear
@@ -564,11 +671,12 @@ def _cost(reps, studies, md, out):
               + f". Total: {cost['wall_s'].sum() / 3600:.2f} h.\n")
 
 
-def report(studies: dict, dirs: dict, out: Path, experiment=None) -> int:
+def report(studies: dict, dirs: dict, out: Path, experiment=None, loop_radii=None) -> int:
     """Tables and plots of the studies ({study: {label: overrides}}) from the run directories
     ``dirs`` ({label: [run directory of each replicate]}) into ``out``; ``experiment`` (a
     :class:`fibrelammps.experiment.Experiment`, the user's Couette measurements) is overlaid on
-    the length plots and compared with every point."""
+    the length plots and compared with every point; ``loop_radii`` ((radii in um, source), a
+    user's loop test) is fitted and drawn beside the virtual one (Fig. 12)."""
     plt = _plt()
     out.mkdir(parents=True, exist_ok=True)
     labels = [lab for s in studies.values() for lab in s]
@@ -588,6 +696,7 @@ def report(studies: dict, dirs: dict, out: Path, experiment=None) -> int:
     _fig06(reps, md, trends, plt, out, experiment)
     _fig10_11(reps, md, trends, plt, out, experiment)
     _fig14_15(reps, studies, md, trends, plt, out, experiment)
+    _fig12(reps, studies, md, plt, out, loop_radii)
     if experiment is not None:
         _experiment(reps, studies, experiment, md, out)
     _cost(reps, studies, md, out)
@@ -601,13 +710,16 @@ def report(studies: dict, dirs: dict, out: Path, experiment=None) -> int:
         md.insert(0, f"## The paper's trends\n\nEach claim is judged on a difference between two points paired by "
                      f"packing seed: **yes** when its {CONFIDENCE:.0%} t interval lies above 0, **no** when below, "
                      f"*not resolved* when it spans 0 (one seed gives no interval).\n\n" + md_table(tab) + "\n")
-    s0 = done[0]["summary"]
-    box = s0["scene_info"]["box_mm"]
-    length = done[0]["config"].get("fibres", {}).get("length", "?")
-    head = [f"# Paper study results (generated by `python studies/paper.py report`)\n",
-            f"Cell: {s0['n_fibres_initial']} fibres of {length} ({s0['n_beads']} segments), box "
-            f"{box[0]:.3f} x {box[1]:.3f} x {box[2]:.3f} mm, volume fraction {s0['scene_info']['volume_fraction']:.4f}, "
-            f"dt = {s0['dt_s']:.3g} s. {len(done)} complete runs. Commit {_git()}.\n"]
+    head = [f"# Paper study results (generated by `python studies/paper.py report`)\n"]
+    cells = [p for p in done if "box_mm" in p["summary"].get("scene_info", {})]  # the shear cell's runs
+    if cells:
+        s0 = cells[0]["summary"]
+        box = s0["scene_info"]["box_mm"]
+        length = cells[0]["config"].get("fibres", {}).get("length", "?")
+        head.append(f"Cell: {s0['n_fibres_initial']} fibres of {length} ({s0['n_beads']} segments), box "
+                    f"{box[0]:.3f} x {box[1]:.3f} x {box[2]:.3f} mm, volume fraction "
+                    f"{s0['scene_info']['volume_fraction']:.4f}, dt = {s0['dt_s']:.3g} s. ")
+    head.append(f"{len(done)} complete runs. Commit {_git()}.\n")
     if short:
         head.append(f"Not yet complete (seeds done/listed): {', '.join(short)}.\n")
     (out / "RESULTS.md").write_text("\n".join(head + md) + "\n")

@@ -90,6 +90,44 @@ def length_um(option: str, text: str) -> float:
     return value
 
 
+def weibull_y(p):
+    """The Weibull probability plot's ordinate, ln(-ln(1 - P))."""
+    return np.log(-np.log1p(-np.asarray(p, float)))
+
+
+def weibull_ranks(r_um) -> tuple[np.ndarray, np.ndarray]:
+    """Break radii largest first (the first to break) and their ordinates at Bernard's median
+    ranks: P = (i - 0.3) / (n + 0.4), the fraction of loops broken above R."""
+    r = np.sort(np.asarray(r_um, float))[::-1]
+    n = len(r)
+    return r, weibull_y((np.arange(1, n + 1) - 0.3) / (n + 0.4))
+
+
+def weibull_curve(law, m: float, r_min: float, r_max: float, lo: float, n: int = 400):
+    """A law's curve on the plot between ``lo`` and ``r_max`` (um): R and ln(-ln(1 - P))."""
+    grid = np.geomspace(lo, r_max, n)
+    p = 1.0 - law.cdf(grid, m, r_min, r_max)
+    ok = (p > 1e-6) & (p < 1 - 1e-9)
+    return grid[ok], weibull_y(p[ok])
+
+
+def weibull_axes(ax, lo: float, hi: float, title: str) -> None:
+    """Log radius axis with plain ticks between ``lo`` and ``hi`` (um), labels, grid, legend."""
+    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
+
+    ax.set_xscale("log")
+    nice = np.array([1, 1.2, 1.5, 2, 2.5, 3, 4, 5, 6, 8])
+    ticks = np.concatenate([nice * 10.0**k for k in range(-1, 6)])
+    ax.xaxis.set_major_locator(FixedLocator(ticks[(ticks >= lo * 0.95) & (ticks <= hi * 1.05)]))
+    ax.xaxis.set_major_formatter(ScalarFormatter())
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.set_xlabel("radius of curvature at break R (µm)")
+    ax.set_ylabel("ln(-ln(1 - P)),  P = fraction broken above R")
+    ax.set_title(title, fontsize=9)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+
+
 def weibull_plot(r_um: np.ndarray, fit, law, path: str | Path, title: str) -> Path:
     """Weibull probability plot: ln(-ln(1 - P)) against R on a log axis, P the fraction of
     loops broken before their radius came down to R (eq. 17's P), data at median ranks."""
@@ -98,35 +136,14 @@ def weibull_plot(r_um: np.ndarray, fit, law, path: str | Path, title: str) -> Pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    r = np.sort(np.asarray(r_um, float))[::-1]  # largest radius (first to break) first
-    n = len(r)
-    p_data = (np.arange(1, n + 1) - 0.3) / (n + 0.4)  # Bernard's median ranks
+    r, y = weibull_ranks(r_um)
     lo = min(r.min(), fit.r_min)
-    grid = np.geomspace(lo, fit.r_max, 400)
-    p_fit = 1.0 - law.cdf(grid, fit.m, fit.r_min, fit.r_max)
-    ok = (p_fit > 1e-6) & (p_fit < 1 - 1e-9)
-
-    def weib(p):
-        return np.log(-np.log1p(-p))
-
     fig, ax = plt.subplots(figsize=(6.0, 4.5))
-    ax.plot(r, weib(p_data), "o", ms=4, label=f"data (n = {n}, median ranks)")
+    ax.plot(r, y, "o", ms=4, label=f"data (n = {len(r)}, median ranks)")
     lo_ci, hi_ci = fit.m_ci
-    ax.plot(grid[ok], weib(p_fit[ok]), "-", label=f"fit: m = {fit.m:.3g} [{lo_ci:.3g}, {hi_ci:.3g}], "
-                                               f"R = {fit.r_min:.4g}-{fit.r_max:.4g} µm")
-    ax.set_xscale("log")
-    from matplotlib.ticker import FixedLocator, NullFormatter, ScalarFormatter
-
-    nice = np.array([1, 1.2, 1.5, 2, 2.5, 3, 4, 5, 6, 8])
-    ticks = np.concatenate([nice * 10.0**k for k in range(-1, 6)])
-    ax.xaxis.set_major_locator(FixedLocator(ticks[(ticks >= grid[0] * 0.95) & (ticks <= grid[-1] * 1.05)]))
-    ax.xaxis.set_major_formatter(ScalarFormatter())
-    ax.xaxis.set_minor_formatter(NullFormatter())
-    ax.set_xlabel("radius of curvature at break R (µm)")
-    ax.set_ylabel("ln(-ln(1 - P)),  P = fraction broken above R")
-    ax.set_title(title, fontsize=9)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.plot(*weibull_curve(law, fit.m, fit.r_min, fit.r_max, lo), "-",
+            label=f"fit: m = {fit.m:.3g} [{lo_ci:.3g}, {hi_ci:.3g}], R = {fit.r_min:.4g}-{fit.r_max:.4g} µm")
+    weibull_axes(ax, lo, fit.r_max, title)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=120)

@@ -22,7 +22,8 @@ def _studies():
     return mod
 
 
-POINTS = [(s, lab, ov) for s, pts in _studies().STUDIES.items() for lab, ov in pts.items()]
+#: the shear-cell studies' points (Fig. 12's loop test is a scene of its own)
+POINTS = [(s, lab, ov) for s, pts in _studies().STUDIES.items() for lab, ov in pts.items() if s != "fig12_loop_test"]
 
 
 def test_the_paper_grids_are_all_there():
@@ -237,3 +238,50 @@ def test_park_stops_a_run_that_no_sweep_started_with_its_checkpoint(tmp_path, ca
     line = next(ln for ln in said.splitlines() if ln.startswith("to carry them:"))
     assert "checkpoint/lammps.restart" in line and "traj.lammpsdump" not in line
     assert not list(grid.glob(".*.lock"))
+
+
+def test_fig12_loop_test_fits_eq17_both_ways_and_a_users_loop_test(tmp_path, capsys):
+    """Fig. 12 on 41 loops per seed: the study runs the loop-test scene through the sweep; the
+    report fits eq. 17 per joint (through the loop's weakest link) and per loop, and a user's
+    loop test drawn from eq. 17 itself (m = 2.055, the paper's mean) gets its m back within the
+    fit's interval; radii outside eq. 17's range are a one-line error."""
+    mod = _studies()
+    spec = mod.STUDIES["fig12_loop_test"]
+    assert {v["breakage.m"] for v in spec.values()} == {15.0, 5.9}
+    sets = ["--set", "fibres.count=41"]
+    argv = ["--work", str(tmp_path / "work"), "--out", str(tmp_path / "out")]
+    assert mod.main(argv + ["run", "fig12_loop_test", "--replicates", "1", *sets]) == 0
+    from fibrelammps.analysis.strength_law import Eq17
+
+    r = Eq17().sample(300, 2.055, 119.0, 371.0, np.random.default_rng(12))
+    mine = tmp_path / "loops.csv"
+    pd.DataFrame({"radius [mm]": r / 1e3}).to_csv(mine, index=False)
+    assert mod.main(argv + ["report", *sets, "--loop-radii", str(mine)]) == 0
+    results = (tmp_path / "out" / "RESULTS.md").read_text()
+    assert "## Fig. 12" in results and (tmp_path / "out" / "fig12_loop_test" / "fig12_weibull.png").exists()
+    fits = pd.read_csv(tmp_path / "out" / "fig12_loop_test" / "loop_fits.csv")
+    assert sorted(fits.point) == ["loop_m15", "loop_m5.9"] and (fits.broken == fits.loops).all()
+    # the virtual loop test recovers the per-joint m it was run with (41 loops: a wide interval),
+    # and the per-loop reading of the same radii gives a smaller m (README "Loop test")
+    for row in fits.itertuples():
+        assert row.m_per_joint_lo <= row.m_in <= row.m_per_joint_hi
+        assert row.m_eq17_per_loop < row.m_per_joint
+    mean15 = fits.set_index("point").loc["loop_m15", "mean_break_radius_um"]
+    assert 135.0 < mean15 < 160.0  # the weakest link at m = 15: 145.6 um (README)
+    line = next(ln for ln in results.splitlines() if ln.startswith("| yours (`loops.csv`)"))
+    lo, hi = (float(x) for x in line.split("|")[6].split("[")[1].split("]")[0].split(","))
+    assert lo < 2.055 < hi
+    # 41 loops end above the smallest of these radii: no weakest-link fit, and it says why
+    assert "the model's loops end at" in line.split("|")[5]
+    # radii within the loops' profile get the weakest-link fit too
+    pd.DataFrame({"radius [mm]": r[r > 0.2e3][:60] / 1e3}).to_csv(mine, index=False)
+    assert mod.main(argv + ["report", *sets, "--loop-radii", str(mine)]) == 0
+    line = next(ln for ln in (tmp_path / "out" / "RESULTS.md").read_text().splitlines() if ln.startswith("| yours"))
+    assert "[" in line.split("|")[5]
+    paper = next(ln for ln in results.splitlines() if ln.startswith("| the paper's (48 loops)"))
+    assert "2.06" in paper and "204.6" in paper
+    pd.DataFrame({"radius_um": [100.0, 200.0, 300.0]}).to_csv(mine, index=False)
+    capsys.readouterr()
+    assert mod.main(argv + ["report", *sets, "--loop-radii", str(mine)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--loop-radii" in err[0] and "119-371 um" in err[0]
