@@ -28,6 +28,8 @@ BENCHMARKS = {
     "levers": ("engine_levers.py", "each lever of the implicit engine side by side with an earlier commit's engine, "
                                    "in the paper cell"),
     "settle": ("settle_start.py", "the paper cell's packed start at a large step, settled at rest first and not"),
+    "layer": ("python_layer.py", "what our own Python layer (the operations between LAMMPS' runs) costs per step on "
+                                 "the paper cell's plateau, on 1 and 2 ranks"),
 }
 
 
