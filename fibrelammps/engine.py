@@ -284,8 +284,9 @@ class Simulation:
         else:
             self.write_inputs(folder)
         self.commits = [*self.commits, commit_now]
-        for w in (self.messages if found is None else self.model.timestep.warnings) if self.rundir.rank == 0 else []:
-            warnings.warn(w, stacklevel=3)
+        if self.rundir.rank == 0:  # every rank has the same warnings; one says them
+            for w in self.messages if found is None else self.model.timestep.warnings:
+                warnings.warn(w, stacklevel=3)
         status = "failed"
         self._t_session = t0 = time.perf_counter()
         cwd = os.getcwd()

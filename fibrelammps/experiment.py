@@ -191,13 +191,20 @@ def compare_sweep(sweep_dir: str | Path, exp: Experiment):
     for label, (params, curves, mask) in sweep_curves(table, exp).items():
         if not mask.any():
             raise ConfigError(f"experiment {exp.source!r}: its times lie outside the runs of point {label!r}")
-        mean = {q: c.mean(axis=0) for q, c in curves.items()}
-        row = {"point": label, **params, "replicates": len(next(iter(curves.values()))), **_row(exp, mask, mean)}
-        for q, c in curves.items():
-            per = [errors(ci[mask], exp.values[q][mask])[0] for ci in c]
-            row[f"RMSE_{q}_replicates_mm"] = f"{min(per):.4g}-{max(per):.4g}"
-        rows.append(row)
+        rows.append({"point": label, **params, "replicates": len(next(iter(curves.values()))),
+                     **point_errors(exp, curves, mask)})
     return pd.DataFrame(rows)
+
+
+def point_errors(exp: Experiment, curves: dict, mask: np.ndarray) -> dict:
+    """Metrics of a point's replicate mean against the experiment on ``mask`` (its times within
+    the runs), and the range of the replicates' own RMSE. ``curves``: {quantity: (replicates,
+    experiment times) array}."""
+    row = _row(exp, mask, {q: c.mean(axis=0) for q, c in curves.items()})
+    for q, c in curves.items():
+        per = [errors(ci[mask], exp.values[q][mask])[0] for ci in c]
+        row[f"RMSE_{q}_replicates_mm"] = f"{min(per):.4g}-{max(per):.4g}"
+    return row
 
 
 def plot(target: Path, exp: Experiment, png: Path) -> Path:

@@ -78,7 +78,6 @@ def run_dirs(work: Path = WORK, sets: dict | None = None) -> dict[str, list[Path
 
 
 def cmd_run(args) -> int:
-    from fibrelammps import sweep as sw
     from fibrelammps.config import ConfigError, parse_set
     from fibrelammps.sweep_exec import execute, parse_points
 
@@ -93,7 +92,7 @@ def cmd_run(args) -> int:
         wanted = parse_points(args.points)
         chosen = {n: None for n in names}
         if wanted:  # each study runs the labels that are its own; a label in none of them is an error
-            labels = {n: [p.label for p in sw.load(STUDY_FILES[n], sets).points] for n in names}
+            labels = {n: list(STUDIES[n]) for n in names}
             unknown = [w for w in wanted if not any(w in lab for lab in labels.values())]
             if unknown:
                 raise ConfigError(f"--points: no point labelled {unknown[0]!r} in the studies {', '.join(names)}")

@@ -617,29 +617,33 @@ def _fig12(reps, studies, md, plt, out, loop_radii=None) -> None:
         plt.close(fig)
 
 
+def _study_of(studies: dict) -> dict[str, str]:
+    """Point label -> its study."""
+    return {lab: name for name, spec in studies.items() for lab in spec}
+
+
 def _experiment(reps, studies, exp, md, out) -> None:
     """Every complete point against the user's Couette experiment, on the experiment's times
     within its runs: RMSE and mean relative error of the seed-mean curve (lengths.csv, linear
     between outputs, as ``fibrelammps compare``), and the range of the seeds' own RMSE."""
-    from fibrelammps.experiment import errors, model_at
+    from fibrelammps.experiment import model_at, point_errors
 
-    study_of = {lab: name for name, spec in studies.items() for lab in spec}
+    names = {"n_times": "times compared"}
+    for q in exp.quantities:
+        names.update({f"RMSE_{q}_mm": f"RMSE {q} [mm]", f"MRE_{q}_%": f"mean rel. error {q} [%]",
+                      f"RMSE_{q}_replicates_mm": f"RMSE {q} of each seed [mm]"})
+    study_of = _study_of(studies)
     rows = []
     for lab, ps in reps.items():
         if not ps:
             continue
-        t = exp.time_s[exp.time_s <= end_time(ps) + 1e-9]
-        if not len(t):
+        mask = exp.time_s <= end_time(ps) + 1e-9
+        if not mask.any():
             continue
-        row = {"study": study_of[lab], "point": lab, "seeds": len(ps), "times compared": len(t), "up to [s]": float(t[-1])}
-        for q in exp.quantities:
-            measured = exp.values[q][: len(t)]
-            curves = np.array([model_at(p["lengths"], t, q) for p in ps])
-            rmse, mre = errors(curves.mean(axis=0), measured)
-            per = [errors(c, measured)[0] for c in curves]
-            row[f"RMSE {q} [mm]"], row[f"mean rel. error {q} [%]"] = rmse, 100.0 * mre
-            row[f"RMSE {q} of each seed [mm]"] = f"{min(per):.3f}-{max(per):.3f}"
-        rows.append(row)
+        curves = {q: np.array([model_at(p["lengths"], exp.time_s, q) for p in ps]) for q in exp.quantities}
+        errs = point_errors(exp, curves, mask)
+        rows.append({"study": study_of[lab], "point": lab, "seeds": len(ps), "up to [s]": float(exp.time_s[mask][-1]),
+                     **{names[k]: v for k, v in errs.items()}})
     md.append(f"## Against the Couette experiment (`{Path(exp.source).name}`)\n")
     if not rows:
         md.append(f"No complete run reaches the experiment's first time ({exp.time_s[0]:g} s).\n")
@@ -653,7 +657,7 @@ def _experiment(reps, studies, exp, md, out) -> None:
 
 def _cost(reps, studies, md, out):
     rows = []
-    study_of = {lab: name for name, spec in studies.items() for lab in spec}
+    study_of = _study_of(studies)
     for lab, ps in reps.items():
         for p in ps:
             s = p["summary"]
