@@ -64,10 +64,12 @@ class Model:
 
     @property
     def n_steps(self) -> int:
-        """Steps of the run: the duration rounded up to whole output intervals (counted from the
-        requested interval: a step that does not divide it rounds each interval to whole steps,
-        and must not add an interval)."""
-        return self.output_every * max(1, int(math.ceil(self.duration / self.output_interval - 1e-9)))
+        """Steps of the run: the whole output intervals, of the length they have in whole steps
+        (``output_every``), that come nearest the duration: a step that does not divide the
+        requested interval makes every interval a little longer or shorter, and counting the
+        requested intervals would then end the run short or long by that much times their number."""
+        every = self.output_every
+        return every * max(1, int(round(self.duration / (every * self.dt))))
 
     @property
     def break_substeps(self) -> int:
@@ -225,9 +227,18 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
 
 
 def _whole_steps(plan: TimestepPlan, interval: float, user_dt: float | None) -> TimestepPlan:
-    """A whole number of steps per output interval, without exceeding the derived step."""
+    """A whole number of steps per output interval, without exceeding the derived step. A step
+    the user set is kept, and the interval becomes the nearest whole number of steps: said where
+    that moves it by more than 1 %."""
     if user_dt is None and interval > plan.dt:
         plan.dt = interval / math.ceil(interval / plan.dt - 1e-9)
+    elif user_dt is not None:
+        every = max(1, int(round(interval / user_dt)))
+        if abs(every * user_dt - interval) > 0.01 * interval:
+            plan.warnings.append(
+                f"run.output_interval = {interval:.4g} s is {interval / user_dt:.3g} steps of run.timestep ="
+                f" {user_dt:.4g} s: outputs come every {every} steps ({every * user_dt:.4g} s); choose an interval"
+                f" of whole steps to have it as asked")
     return plan
 
 

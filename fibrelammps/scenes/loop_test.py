@@ -113,7 +113,7 @@ class LoopTest(Scene):
         # tighter than a quarter of the smallest strength (the ends' tethers lag a little, and
         # every loop breaks at that strength; beyond, the fibre would be pulled straight)
         slack = (n - 1) * l - (chain[-1, 0] - chain[0, 0])
-        travel = 2.0 * speed * model.duration
+        travel = 2.0 * speed * model.n_steps * model.dt  # the run as stepped (whole output intervals)
         if travel > slack - 2.0 * weakest:
             raise ConfigError(
                 f"run.duration: the ends would travel {travel:g} mm, tightening the loop below a quarter of the "

@@ -120,3 +120,24 @@ def test_bad_input_leaves_an_existing_run_untouched(tmp_path):
     assert r.returncode == 2
     assert json.loads((out / "summary.json").read_text()) == {"status": "complete"}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
+
+
+@pytest.mark.parametrize("dt, interval", [("2.4e-4 s", "0.002 s"), ("2.4e-4 s", "0.1 s"), ("2.4e-4 s", "0.5 s"),
+                                          ("1e-4 s", "0.03 s"), ("3.7e-5 s", "0.01 s"), ("auto", "0.05 s")])
+@pytest.mark.parametrize("duration", ["0.1 s", "1 s", "5 s", "150 s"])
+def test_the_run_lasts_its_duration_within_half_an_output_interval(dt, interval, duration):
+    """Outputs come every whole number of steps; the run is whole intervals of that length, and
+    it must end as near the asked duration as whole intervals allow (not the requested
+    interval's count times the rounded one: 2500 intervals of 8 steps of 2.4e-4 s end at 4.8 s)."""
+    over = {"run.timestep": dt, "run.output_interval": interval, "run.duration": duration}
+    m = build_model(resolve("shear-cell", overrides=parse_set([f'{k}="{v}"' for k, v in over.items()])))
+    every = m.output_every
+    assert m.n_steps % every == 0 and m.n_steps >= every
+    assert abs(every * m.dt - m.output_interval) <= 0.5 * m.dt + 1e-15  # the nearest whole steps
+    if m.duration >= every * m.dt:
+        assert abs(m.n_steps * m.dt - m.duration) <= 0.5 * every * m.dt * (1 + 1e-9)
+    off = abs(every * m.dt - m.output_interval) > 0.01 * m.output_interval
+    said = [w for w in m.timestep.warnings if w.startswith("run.output_interval")]
+    assert bool(said) == off, said  # a user step that moves the interval by > 1 % is said
+    if off:
+        assert f"every {every} steps" in said[0]
