@@ -106,6 +106,42 @@ def test_cells_of_one_and_two_segment_fragments(tmp_path, length, count):
 
 
 
+def _fragment_cell(tmp_path, name, dt, seed, step_checks="auto"):
+    """200 two-bead fragments (0.2 mm) at 30 wt%, A = 500 mN, sheared 0.3 s: the end state of a
+    cell that broke down to its shortest pieces, where pairs turn and rock on each other fastest."""
+    cfg = make_cfg("couette", fibres__count=200, fibres__length="0.2 mm", contact__A="500 mN", run__seed=seed,
+                   run__timestep=dt, run__duration="0.3 s", run__output_interval="0.01 s",
+                   numerics__step_displacement=step_checks, **IMPLICIT)
+    return run_sim(cfg, tmp_path / name)
+
+
+@pytest.mark.parametrize("dt", ["2.4e-4 s", "4.8e-4 s"])
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_sheared_cell_of_fragments_never_lets_a_pair_through(tmp_path, dt, seed):
+    """The many-body case of the test below: 200 two-bead fragments packed at 30 wt% and sheared
+    for 0.3 s (1250 or 625 steps) at 2.4e-4 and 4.8e-4 s. With the step's checks (the adaptive
+    step and its end-of-step contact check, the default) every output keeps every pair above 0.6 D
+    and none below D/2, and the run completes. Without them (``numerics.step_displacement =
+    off``, the next test) the same cell at 4.8e-4 s stops: a pair went into its partner, the law
+    threw it apart, and a bond stretched past l_max (measured: 3 of 4 such runs over both steps
+    and seeds stopped)."""
+    sim, out, summary = _fragment_cell(tmp_path, "checked", dt, seed)
+    assert summary["status"] == "complete"
+    c = pd.read_csv(out / "contacts.csv")
+    assert (c.min_between_D >= 0.6).all() and (c["n_pairs_below_0.5D"] == 0).all(), c.min_between_D.min()
+    assert c.n_contacts.min() > 200  # a dense cell: every fragment in contact, on average
+
+
+def test_without_the_step_checks_the_fragment_cell_breaks_down(tmp_path):
+    """The control of the test above (so that it keeps testing a case that needs the checks): the
+    same cell at 4.8e-4 s, seed 1, with the step as set and no end-of-step check, does not hold its
+    contacts. The run stops with LAMMPS' message and the advice of the diagnosis."""
+    from fibrelammps.diagnosis import SimulationUnstable
+
+    with pytest.raises(SimulationUnstable, match="LAMMPS stopped|past l_max|D/2"):
+        _fragment_cell(tmp_path, "unchecked", "4.8e-4 s", 1, step_checks="off")
+
+
 @pytest.mark.parametrize("push", [2.5e4, 5.0e4])
 def test_a_two_bead_fragment_pushed_onto_another_never_passes_through(tmp_path, push):
     """Two two-bead fragments side by side in one plane (the upper tilted: its far end 1.6 D
