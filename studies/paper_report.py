@@ -234,9 +234,15 @@ def write_study_tables(got: dict[str, list[dict]], folder: Path, params: dict) -
 BURST_S = 1.5e-3
 
 
-def _trend_line(claim: str, d: Estimate, what: str, unit: str = "mm") -> dict:
+def _trend_line(claim: str, a: dict[int, float], b: dict[int, float], what: str, unit: str = "mm") -> dict:
+    """A trend row: the paper's claim a - b > 0, paired by replicate ({replicate: value})."""
+    d = paired(a, b)
+    counts = None
+    if unit == "breaks" and d.n == 1:  # the one replicate both have: its two counts
+        r = next(iter(set(a) & set(b)))
+        counts = (a[r], b[r])
     return {"paper's claim": claim, "measure (paired by packing)": what,
-            "difference": d.text(1 if unit == "breaks" else 3, unit), "verdict": verdict(d)}
+            "difference": d.text(1 if unit == "breaks" else 3, unit), "verdict": verdict(d, counts)}
 
 
 # ------------------------------------------------------------------------------------ sections
@@ -279,22 +285,22 @@ def _grid(reps, params, out, md, trends, plt, exp=None):
     for a in AS:  # a larger R_c breaks faster: Ln(200) - Ln(300) > 0
         lo, hi = next(((x, y) for x, y in ((200, 300), (200, 250), (250, 300)) if g(x, a) and g(y, a)), (None, None))
         if lo:
-            trends.append(_trend_line(f"larger R_c breaks faster (Fig. 7, A = {a} mN)", paired(ln_end(lo, a), ln_end(hi, a)),
+            trends.append(_trend_line(f"larger R_c breaks faster (Fig. 7, A = {a} mN)", ln_end(lo, a), ln_end(hi, a),
                                       f"Ln(R_c {lo}) - Ln(R_c {hi}) at {t_end:g} s"))
             # the same without the packing's burst (its joints bent past l/R_c go at the first checks)
             late = lambda rc: by_rep(g(rc, a), lambda p: breaks_before(p, t_end) - breaks_before(p, BURST_S))  # noqa: E731
-            trends.append(_trend_line(f"...after the packing's burst (A = {a} mN)", paired(late(hi), late(lo)),
+            trends.append(_trend_line(f"...after the packing's burst (A = {a} mN)", late(hi), late(lo),
                                       f"breaks in {BURST_S * 1e3:g} ms - {t_end:g} s, R_c {hi} minus R_c {lo}",
                                       unit="breaks"))
     for rc in RCS:  # a larger A breaks faster
         lo, hi = next(((x, y) for x, y in ((250, 750), (250, 500), (500, 750)) if g(rc, x) and g(rc, y)), (None, None))
         if lo:
-            trends.append(_trend_line(f"larger A breaks faster (Fig. 8, R_c = {rc} um)", paired(ln_end(rc, lo), ln_end(rc, hi)),
+            trends.append(_trend_line(f"larger A breaks faster (Fig. 8, R_c = {rc} um)", ln_end(rc, lo), ln_end(rc, hi),
                                       f"Ln(A {lo}) - Ln(A {hi}) at {t_end:g} s"))
     if all(g(rc, a) for rc in (200, 300) for a in (250, 750)):
         eff = {rc: {r: ln_end(rc, 250)[r] - ln_end(rc, 750)[r] for r in set(ln_end(rc, 250)) & set(ln_end(rc, 750))}
                for rc in (200, 300)}
-        trends.append(_trend_line("...more so at a larger R_c (Fig. 8)", paired(eff[300], eff[200]),
+        trends.append(_trend_line("...more so at a larger R_c (Fig. 8)", eff[300], eff[200],
                                   f"[Ln(A 250) - Ln(A 750)] at R_c 300 minus the same at R_c 200, {t_end:g} s"))
     if plt:
         n_fib = g(*have[0])[0]["summary"]["n_fibres_initial"]
@@ -367,7 +373,7 @@ def _fig06(reps, md, trends, plt, out, exp=None):
     if p500:
         t = min(end_time(p6), end_time(p500))
         ln = lambda ps: by_rep(ps, lambda p: at(p["lengths"], t, "Ln_mm"))  # noqa: E731
-        trends.append(_trend_line("A = 1665 breaks too fast (Fig. 6)", paired(ln(p500), ln(p6)),
+        trends.append(_trend_line("A = 1665 breaks too fast (Fig. 6)", ln(p500), ln(p6),
                                   f"Ln(A 500) - Ln(A 1665) at {t:g} s"))
     if plt:
         fig, ax = plt.subplots(figsize=(6, 4))
@@ -410,7 +416,7 @@ def _fig10_11(reps, md, trends, plt, out, exp=None):
         if ramp[rc] and g(rc):
             b1 = lambda ps: by_rep(ps, lambda p: breaks_before(p, 1.0))  # noqa: E731
             trends.append(_trend_line(f"the ramp reduces the early breakage (Fig. 10, R_c = {rc} um)",
-                                      paired(b1(g(rc)), b1(ramp[rc])), "breaks in the first 1 s without minus with the ramp",
+                                      b1(g(rc)), b1(ramp[rc]), "breaks in the first 1 s without minus with the ramp",
                                       unit="breaks"))
     if plt:
         fig, axs = plt.subplots(1, 2, figsize=(11, 4))
@@ -471,7 +477,7 @@ def _fig14_15(reps, studies, md, trends, plt, out, exp=None):
         if crit:
             b2 = lambda q: by_rep(q, lambda p: breaks_before(p, 2.0))  # noqa: E731
             trends.append(_trend_line(f"probabilistic breakage lowers the initial rate (Fig. 14, {name[lab]})",
-                                      paired(b2(crit), b2(ps)), "breaks in the first 2 s, critical minus probabilistic",
+                                      b2(crit), b2(ps), "breaks in the first 2 s, critical minus probabilistic",
                                       unit="breaks"))
         r = np.concatenate([p["breaks"].loc[p["breaks"]["time_s"] <= 60.0 + 1e-9, "radius_um"].to_numpy(float) for p in ps])
         radii[lab] = r

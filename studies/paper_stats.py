@@ -65,12 +65,28 @@ def paired(a: dict[int, float], b: dict[int, float]) -> Estimate:
     return estimate([a[r] - b[r] for r in common])
 
 
-def verdict(diff: Estimate, claim: str = "") -> str:
-    """Does the paper's claim 'diff > 0' hold? From the t interval of the paired difference."""
+#: a one-seed difference of break counts within this many Poisson standard deviations is noise
+COUNT_Z = 2.0
+
+
+def verdict(diff: Estimate, counts: tuple[float, float] | None = None) -> str:
+    """Does the paper's claim 'diff > 0' hold? From the t interval of the paired difference.
+
+    With one seed there is no interval. For a difference of two break counts Na - Nb
+    (``counts``), the counting noise sqrt(Na + Nb) still says whether it could be chance: it is
+    the least spread two independent counts of those sizes have (breaks of one packing are not
+    independent, and seeds spread them more), so a difference within ``COUNT_Z`` of it is
+    called noise, and one beyond it a 'yes' or 'no' on 1 seed still."""
     if diff.n == 0:
         return "not run"
     if diff.n == 1:
-        return f"{'yes' if diff.mean > 0 else 'no' if diff.mean < 0 else 'tie'} on 1 seed (no interval: needs 2+)"
+        sign = "yes" if diff.mean > 0 else "no" if diff.mean < 0 else "tie"
+        if counts is not None and sum(counts) > 0:
+            z = diff.mean / math.sqrt(sum(counts))
+            if abs(z) <= COUNT_Z:
+                return f"not resolved on 1 seed: within counting noise (z = {z:.1f})"
+            return f"{sign} on 1 seed, beyond counting noise (z = {z:.1f}; no interval: needs 2+)"
+        return f"{sign} on 1 seed (no interval: needs 2+)"
     if diff.lo > 0:
         return "**yes**"
     if diff.hi < 0:

@@ -56,6 +56,24 @@ def test_paired_difference_uses_common_replicates_and_cancels_the_packing(ps):
     assert ps.estimate(list(a.values())).half > 0.5
 
 
+def test_one_seed_break_counts_are_judged_against_counting_noise(ps):
+    """Two independent Poisson counts of the same mean (~2200, the ramp's first second) are called
+    noise in ~95 % of seeded draws (|z| <= 2: 95.4 % for a normal z; binomial 3-sigma bounds over
+    2000 draws: 0.94-0.97), and a 15 % lower rate is told apart in nearly all of them (z ~ 5)."""
+    rng = np.random.default_rng(5)
+    same = [ps.verdict(ps.paired({0: float(a)}, {0: float(b)}), (float(a), float(b)))
+            for a, b in rng.poisson(2200, (2000, 2))]
+    noise = np.mean([v.startswith("not resolved on 1 seed") for v in same])
+    assert 0.94 <= noise <= 0.97, noise
+    fewer = [ps.verdict(ps.paired({0: float(a)}, {0: float(b)}), (float(a), float(b)))
+             for a, b in zip(rng.poisson(2200, 500), rng.poisson(1870, 500))]
+    assert np.mean([v.startswith("yes on 1 seed, beyond counting noise") for v in fewer]) > 0.99
+    # the ramp's 14 fewer breaks of 2238 (runs/paper): noise, not a 'yes'
+    assert ps.verdict(ps.paired({0: 2238.0}, {0: 2224.0}), (2238.0, 2224.0)).startswith("not resolved")
+    # with 2+ seeds the t interval decides, the counts aside
+    assert ps.verdict(ps.paired({0: 30.0, 1: 31.0}, {0: 10.0, 1: 11.0}), (30.0, 10.0)) == "**yes**"
+
+
 def test_verdict_without_enough_seeds(ps):
     assert "not resolved" in ps.verdict(ps.paired({0: 1.0, 1: 2.0}, {0: 1.5, 1: 1.4}))
     assert "1 seed" in ps.verdict(ps.paired({0: 1.0}, {0: 0.5}))
