@@ -186,9 +186,13 @@ def cmd_bench(args) -> int:
     from .bench import run_bench
 
     return run_bench(args.name, args.passthrough, out=args.out)
-def cmd_sweep(args) -> int:
-    from .sweep_exec import execute, parse_points
 
+
+def cmd_sweep(args) -> int:
+    from .sweep_exec import execute, parse_points, print_status
+
+    if args.status:
+        return print_status(args.sweep_file, out=args.out, sets=parse_set(args.set))
     return execute(args.sweep_file, out=args.out, executor=args.executor, jobs=args.jobs, ranks=args.ranks,
                    time_limit=args.time, partition=args.partition, account=args.account, mem_gb=args.mem_gb,
                    launcher=args.mpi_launcher, collect_only=args.collect, dry_run=args.dry_run,
@@ -298,6 +302,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--mem-gb", type=float, help="slurm memory per point (GB)")
     sw.add_argument("--dry-run", action="store_true", help="write the point commands (slurm: and the job script); run and submit nothing")
     sw.add_argument("--collect", action="store_true", help="run nothing; write the table of the complete points")
+    sw.add_argument("--status", action="store_true",
+                    help="run nothing; print where each run stands (complete, running, interrupted at t, pending) "
+                         "with the wall time spent and left")
     sw.add_argument("--replicates", type=int, default=None, metavar="N",
                     help="run only the first N replicates (packing seeds) of every point; the rest stay pending")
     sw.add_argument("--points", default=None, metavar="LABEL,...",

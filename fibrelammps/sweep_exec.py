@@ -198,6 +198,21 @@ def parse_points(text: str | None) -> list[str] | None:
     return labels
 
 
+def sweep_root(sweep_file: str | Path, out: str | Path | None = None) -> Path:
+    """The sweep directory: ``out``, else ``runs/sweeps/<file stem>``."""
+    return (Path(out) if out else Path("runs") / "sweeps" / Path(sweep_file).stem).absolute()
+
+
+def print_status(sweep_file: str | Path, out: str | Path | None = None, sets: dict | None = None, say=print) -> int:
+    """``fibrelammps sweep FILE --status``: where each run stands, and the wall time left; runs nothing."""
+    from . import sweep as sw
+    from .sweep_status import run_rows, status_table
+
+    root = sweep_root(sweep_file, out)
+    say(status_table(run_rows(sw.load(sweep_file, sets), root), f"{Path(sweep_file).name} in {root}"))
+    return 0
+
+
 def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str = "local", jobs: int | None = None,
             ranks: int = 1, time_limit: str = "24 h", partition: str | None = None, account: str | None = None,
             mem_gb: float | None = None, launcher: str | None = None, collect_only: bool = False,
@@ -228,8 +243,7 @@ def execute(sweep_file: str | Path, out: str | Path | None = None, executor: str
     tq = _parse_quantity("--time", Field("quantity", "24 h", "", dim="s", positive=True), time_limit)
     timeout_min = float(tq.to("min").magnitude)
     sweep = sw.load(sweep_file, sets)
-    root = Path(out) if out else Path("runs") / "sweeps" / Path(sweep_file).stem
-    root = root.absolute()
+    root = sweep_root(sweep_file, out)
     labels = list(dict.fromkeys(p.label for p in sweep.points))
     unknown = [name for name in (points or []) if name not in labels]
     if unknown:

@@ -4,6 +4,7 @@ paper's own shear cell (1000 fibres of 2.5 mm; A read in mN, README "The A scale
     python studies/paper.py run [STUDY ...] [--jobs 2] [--set KEY=VALUE]   # simulate (skips complete points)
     python studies/paper.py report                                         # tables and plots in runs/paper/
     python studies/paper.py park --stage                                   # a session's end: stop, stage checkpoints
+    python studies/paper.py status --write                                 # where every run stands, wall time left
 
 Each study is a sweep file in ``studies/sweeps/`` (Table 2 is ``table2.toml``) over
 ``studies/paper_scaled.toml``, run by ``fibrelammps sweep`` into ``runs/paper/work/<study>/``
@@ -109,6 +110,45 @@ def cmd_run(args) -> int:
     return 1 if failed else 0
 
 
+def status_markdown(work: Path = WORK, sets: dict | None = None) -> str:
+    """Where every study's runs stand (``fibrelammps.sweep_status``), with the totals of the
+    campaign: the wall time spent and left on this machine's pace."""
+    from fibrelammps.sweep import load
+    from fibrelammps.sweep_status import run_rows, status_table
+
+    parts, spent, left, unknown = [], 0.0, 0.0, 0
+    for name, f in STUDY_FILES.items():
+        rows = run_rows(load(f, sets), work / name)
+        parts.append(status_table(rows, f"{name} (`{f.relative_to(ROOT)}`)"))
+        spent += sum(r["wall_s"] or 0.0 for r in rows)
+        todo = [r for r in rows if r["status"] in ("running", "interrupted", "pending")]
+        left += sum(r["wall_left_s"] for r in todo if r["wall_left_s"] is not None)
+        unknown += sum(r["wall_left_s"] is None for r in todo)
+    head = ["# Where the paper study's runs stand (`python studies/paper.py status`)", "",
+            f"Wall time spent {spent / 3600:.1f} h; left {left / 3600:.1f} h at the pace of the runs so far"
+            + (f", and {unknown} runs (150 s each) with no complete run of their study to take a pace from"
+               if unknown else "") + ". A run's own pace counts its start (the packing's burst, sub-stepped) in full,"
+            " so a run past its start finishes sooner than its row says.", ""]
+    return "\n".join(head + parts)
+
+
+def cmd_status(args) -> int:
+    from fibrelammps.config import ConfigError, parse_set
+
+    try:
+        text = status_markdown(args.work, parse_set(args.set))
+    except ConfigError as exc:
+        print(f"paper.py: error: {exc}", file=sys.stderr)
+        return 2
+    print(text)
+    if args.write:
+        from fibrelammps.rundir import write_atomic
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        write_atomic(args.out / "STATUS.md", text + "\n")
+    return 0
+
+
 def _shown(path: Path) -> str:
     """A path relative to the repository when it lies inside it."""
     path = Path(path).absolute()
@@ -195,6 +235,11 @@ def main(argv=None) -> int:
     pk.add_argument("--stage", action="store_true", help="git add -f the interrupted runs' carry files")
     pk.add_argument("--wait", type=float, default=900.0, help="seconds to wait for the runs to stop (default 900)")
     pk.set_defaults(func=cmd_park)
+    st = sub.add_parser("status", help="where each study's runs stand, with the wall time spent and left")
+    st.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="the overrides the runs were made with (run --set), to find their directories")
+    st.add_argument("--write", action="store_true", help="also write it to STATUS.md in --out")
+    st.set_defaults(func=cmd_status)
     rep = sub.add_parser("report", help="tables and plots from the run directories")
     rep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="the overrides the runs were made with (run --set), to find their directories")

@@ -97,6 +97,13 @@ def test_run_and_report_through_the_sweep_on_a_shrunken_cell(tmp_path):
     assert all(p["run_dir"].startswith("couette-") for p in done)
     dirs = mod.run_dirs(tmp_path / "work", parse_set(shrink))
     assert {len(dirs[lab]) for lab in grid_labels} == {3} and len(dirs["rc200_A1665"]) == 1
+    # where the campaign stands: each study's runs, the grid's third seeds at the complete ones' pace
+    assert mod.main(argv + ["status", "--write", *sets]) == 0
+    st = (tmp_path / "out" / "STATUS.md").read_text()
+    assert "18 complete, 9 pending of 27 runs" in st and "1 complete of 1 run;" in st
+    walls = [json.loads((d / "summary.json").read_text())["wall_time_s"] for lab in grid_labels for d in dirs[lab][:2]]
+    assert f"left {9 * sum(walls) / 18 / 3600:.2f} h" in st  # 1 ms each at their mean pace
+    assert "| rc200_A500 | 2 | pending | - | - |" in st and "the mean of 18 complete" in st
     assert mod.main(argv + ["report", *sets]) == 0
     results = (tmp_path / "out" / "RESULTS.md").read_text()
     assert "## Figs. 7/8" in results and "## Fig. 6" in results and "40 fibres of 0.3 mm" in results
