@@ -126,7 +126,7 @@ def status_markdown(work: Path = WORK, sets: dict | None = None) -> str:
         unknown += sum(r["wall_left_s"] is None for r in todo)
     head = ["# Where the paper study's runs stand (`python studies/paper.py status`)", "",
             f"Wall time spent {spent / 3600:.1f} h; left {left / 3600:.1f} h at the pace of the runs so far"
-            + (f", and {unknown} runs (150 s each) with no complete run of their study to take a pace from"
+            + (f", and {unknown} runs not estimated (no complete run of their study to take a pace from)"
                if unknown else "") + ". A run's own pace counts its start (the packing's burst, sub-stepped) in full,"
             " so a run past its start finishes sooner than its row says.", ""]
     return "\n".join(head + parts)
