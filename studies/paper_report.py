@@ -418,6 +418,11 @@ def _fig10_11(reps, md, trends, plt, out, exp=None):
             trends.append(_trend_line(f"the ramp reduces the early breakage (Fig. 10, R_c = {rc} um)",
                                       b1(g(rc)), b1(ramp[rc]), "breaks in the first 1 s without minus with the ramp",
                                       unit="breaks"))
+    if rest and g(300):  # the paper's reading: the rest level relaxes the packing before any joint is checked
+        b1 = lambda ps: by_rep(ps, lambda p: breaks_before(p, 1.0))  # noqa: E731
+        trends.append(_trend_line("...the ramp with its rest level relaxing the packing first (R_c = 300 um)",
+                                  b1(g(300)), b1(rest), "breaks in the first 1 s without the ramp minus with the ramp "
+                                  "and the joints checked from 0.1 s", unit="breaks"))
     if plt:
         fig, axs = plt.subplots(1, 2, figsize=(11, 4))
         _band(axs[0], rest, "Ln_mm", color="C2", ls="--", label="$R_c$ = 300 µm, ramp, checks from 0.1 s")

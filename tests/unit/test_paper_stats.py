@@ -88,3 +88,27 @@ def test_band_is_stepwise_and_ends_with_the_shortest_run(ps):
     assert mean == pytest.approx([2.5, 2.1, 1.7]) and lo == pytest.approx([2.5, 2.0, 1.6]) and hi == pytest.approx([2.5, 2.2, 1.8])
     # a record just after an output time counts from then on (piecewise constant, as lengths.csv)
     assert ps.step_value(np.array([0.0, 0.10008]), np.array([2.5, 0.9]), [0.05, 0.1, 0.1001, 0.2]) == pytest.approx([2.5, 2.5, 0.9, 0.9])
+
+
+def test_the_ramp_section_judges_the_rest_level_against_no_ramp(tmp_path):
+    """Figs. 10/11's trend rows from fabricated points (one replicate): the ramp at R_c 200 against
+    no ramp, and the ramp whose joints are checked only after the rest level against no ramp at
+    R_c 300 (the paper's reading of its relaxation), each a difference of breaks in the first 1 s."""
+    sys.path.insert(0, str(ROOT / "studies"))
+    from paper_report import _fig10_11
+
+    def point(n_early, n_late):
+        t = np.concatenate([np.full(n_early, 1e-3), np.full(n_late, 2.0)])
+        lengths = pd.DataFrame({"time_s": [0.0, 1.0, 5.0], "Ln_mm": [2.5, 1.0, 0.9], "Lw_mm": [2.5, 1.5, 1.4]})
+        return {"replicate": 0, "lengths": lengths, "breaks": pd.DataFrame({"time_s": t, "radius_um": 300.0})}
+
+    reps = {"rc200_A500": [point(2238, 20)], "ramp_rc200_A500": [point(2224, 41)],
+            "rc300_A500": [point(5431, 5)], "ramp_rest_rc300_A500": [point(1200, 300)]}
+    md, trends = [], []
+    _fig10_11(reps, md, trends, None, tmp_path)
+    rows = {t["paper's claim"]: t for t in trends}
+    assert rows["the ramp reduces the early breakage (Fig. 10, R_c = 200 um)"]["verdict"].startswith("not resolved")
+    rest = rows["...the ramp with its rest level relaxing the packing first (R_c = 300 um)"]
+    assert rest["difference"].startswith("4231.0 breaks") and "beyond counting noise" in rest["verdict"]
+    early = pd.read_csv(tmp_path / "fig10_11_relaxation" / "early_burst.csv")
+    assert len(early) == 4  # ramp and no ramp at 200, no ramp at 300, the rest-first ramp
