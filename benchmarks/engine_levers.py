@@ -21,12 +21,16 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# the variants of this checkout: (label, config overrides, extra keywords of the fix)
-LEVERS = [
-    ("contact iterations on (the default)", {"numerics.contact_newton": "8"}, ""),
-    ("contact iterations off", {"numerics.contact_newton": "0"}, ""),
-    ("sgs preconditioner, contact iterations off", {"numerics.contact_newton": "0"}, "precondition sgs"),
-]
+# the variants of this checkout: name -> (label, config overrides, extra keywords of the fix)
+EULER = {"numerics.implicit_scheme": "euler"}
+LEVERS = {
+    "euler": ("Euler, contact iterations on", {**EULER, "numerics.contact_newton": "8"}, ""),
+    "euler-linear": ("Euler, contact iterations off", {**EULER, "numerics.contact_newton": "0"}, ""),
+    "euler-sgs": ("Euler, sgs preconditioner, contact iterations off", {**EULER, "numerics.contact_newton": "0"},
+                  "precondition sgs"),
+    "bdf2": ("BDF2 (the default), contact iterations on", {"numerics.implicit_scheme": "bdf2",
+                                                           "numerics.contact_newton": "8"}, ""),
+}
 
 _RENDER = r'''
 import re, sys
@@ -40,7 +44,7 @@ text = text.replace("read_data       topology.data", "read_data       " + state)
 text = re.sub(r"^dump.*$", "", text, flags=re.M)
 if fix_extra:
     text = text.replace(" reneighbor shear", " " + fix_extra + " reneighbor shear")
-text = re.sub(r"^run .*$", "thermo_style custom step f_drag[2]\nthermo %d\nrun 4\nrun %d" % (steps, steps), text, count=1, flags=re.M)
+text = re.sub(r"^run .*$", "thermo_style custom step f_drag[2]%s\nthermo %d\nrun 4\nrun %d" % (" f_drag[10]" if work.name.startswith("new") else "", steps, steps), text, count=1, flags=re.M)
 (work / "in.m").write_text(text)
 '''
 
@@ -59,9 +63,37 @@ def earlier_tree(commit: str, work: Path) -> Path:
     return tree
 
 
+def state_from_checkpoint(run_dir: Path, work: Path) -> Path:
+    """A data file of a run's last checkpoint (``run_dir/checkpoint``, its ``in.lammps`` beside
+    it): the run's input up to its first run command, reading the restart file instead of the
+    packing, then ``write_data``. So a benchmark can start where a study run stood (its plateau)."""
+    lines, out = (run_dir / "in.lammps").read_text().splitlines(), []
+    for line in lines:
+        if line.startswith("fix             fprops"):
+            continue  # defined after the restart file here (the template's order)
+        if line.startswith("read_data"):
+            out += [f"read_restart    {(run_dir / 'checkpoint' / 'lammps.restart').resolve()}",
+                    "fix             fprops all property/atom d_rotc i_seg i_frag ghost yes"]
+            continue
+        if line.startswith("run "):
+            out += ["run 0 post no", "write_data state.data nocoeff"]
+            break
+        out.append(line)
+    work.mkdir(parents=True, exist_ok=True)
+    (work / "in.state").write_text("\n".join(out) + "\n")
+    subprocess.run([str(Path(sys.executable).with_name("lmp")), "-in", "in.state", "-log", "log.state", "-screen",
+                    "none"], cwd=work, check=True)
+    # (write_data names the per-bead section by the fix ID; the inputs read it as FibreProps)
+    text = re.sub(r"^fprops\b.*$", "FibreProps", (work / "state.data").read_text(), count=1, flags=re.M)
+    (work / "sheared.data").write_text(text)
+    return work / "sheared.data"
+
+
 def time_variant(tree: Path, work: Path, dt: float, steps: int, ranks: int, over: dict, fix_extra: str,
-                 state: Path) -> tuple[float, float]:
-    """ms per step and mean CG iterations of one variant."""
+                 state: Path) -> tuple[float, float, float]:
+    """ms per step, mean CG iterations and the largest displacement of a bead relative to the flow
+    in one step of the timed ones (um; what the driver's adaptive step holds below
+    numerics.step_displacement, D/3 = 6.3 um by default) of one variant."""
     work.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1"}
     # (run from the variant's folder: `python -c` puts the working directory ahead of PYTHONPATH)
@@ -74,41 +106,59 @@ def time_variant(tree: Path, work: Path, dt: float, steps: int, ranks: int, over
     subprocess.run(cmd, cwd=work, check=True, env=env)
     log = (work / "log.m").read_text()
     loop = float(re.findall(r"Loop time of ([0-9.]+) on", log)[-1])
-    it = float(log.split("Loop time")[-2].strip().split("\n")[-1].split()[1])
-    return 1e3 * loop / steps, it
+    last = log.split("Loop time")[-2].strip().split("\n")[-1].split()
+    return 1e3 * loop / steps, float(last[1]), 1e3 * float(last[2]) if len(last) > 2 else float("nan")
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--state", type=Path, required=True, help="sheared.data (benchmarks/engine_speed.py)")
-    ap.add_argument("--compare", default="b9bd371", help="git commit of the earlier engine")
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--state", type=Path, help="sheared.data (benchmarks/engine_speed.py)")
+    src.add_argument("--checkpoint", type=Path, help="a run directory with a checkpoint: start from its state")
+    ap.add_argument("--compare", default="b9bd371", help="git commit of the earlier engine ('none': no comparison)")
+    ap.add_argument("--levers", nargs="+", default=list(LEVERS), choices=list(LEVERS))
     ap.add_argument("--dt", type=float, nargs="+", default=[2.4e-4, 4.8e-4])
     ap.add_argument("--ranks", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--steps", type=int, default=20)
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="fl-levers-"))
-    state = args.state.resolve()
-    old = earlier_tree(args.compare, work)
+    state = args.state.resolve() if args.state else state_from_checkpoint(args.checkpoint, work / "state")
+    old = earlier_tree(args.compare, work) if args.compare != "none" else None
+    # the reference of the last column: the earlier engine, or the first lever at the first dt
+    ref = f"engine of {args.compare}" if old else f"{LEVERS[args.levers[0]][0]} at {args.dt[0]:g} s"
     try:
         rows = []
         for ranks in args.ranks:
+            ms0 = None
             for dt in args.dt:
-                ms0, it0 = time_variant(old, work / f"old-{ranks}-{dt:g}", dt, args.steps, ranks, {}, "", state)
-                rows.append((ranks, dt, f"engine of {args.compare}", ms0, it0, 1.0))
-                for k, (label, over, extra) in enumerate(LEVERS):
-                    ms, it = time_variant(ROOT, work / f"new-{ranks}-{dt:g}-{k}", dt, args.steps, ranks, over, extra,
-                                          state)
-                    rows.append((ranks, dt, label, ms, it, ms0 / ms))
+                if old:
+                    ms0, it0, d0 = time_variant(old, work / f"old-{ranks}-{dt:g}", dt, args.steps, ranks, {}, "", state)
+                    rows.append((ranks, dt, f"engine of {args.compare}", ms0, it0, d0, 1.0))
+                for name in args.levers:
+                    label, over, extra = LEVERS[name]
+                    ms, it, disp = time_variant(ROOT, work / f"new-{ranks}-{dt:g}-{name}", dt, args.steps, ranks, over,
+                                                extra, state)
+                    if ms0 is None:
+                        ms0, dt0 = ms, dt
+                    # per simulated second when comparing within this checkout (dt varies)
+                    up = ms0 / ms if old else (ms0 / dt0) / (ms / dt)
+                    rows.append((ranks, dt, label, ms, it, disp, up))
     finally:
-        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], capture_output=True)
-    print(f"# The implicit engine's levers against the engine of {args.compare}, paper cell (25000 beads)\n")
+        if old:
+            subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], capture_output=True)
+    print(f"# The implicit engine's levers{' against the engine of ' + args.compare if old else ''}, "
+          "paper cell (25000 beads)\n")
     print(f"Same sheared state for every variant; 4 steps, then {args.steps} timed; one after the other.\n")
-    print("| ranks | dt (s) | engine | ms/step | h for 150 s | CG iterations/step | speed-up vs " + args.compare + " |")
-    print("|---|---|---|---|---|---|---|")
-    for ranks, dt, label, ms, it, up in rows:
-        print(f"| {ranks} | {dt:.3g} | {label} | {ms:.1f} | {ms * 1e-3 * 150.0 / dt / 3600:.1f} | {it:.1f} | {up:.2f} |")
-    print(f"\nCommand: python benchmarks/engine_levers.py --state sheared.data --compare {args.compare} "
-          f"--dt {' '.join(f'{d:g}' for d in args.dt)} --ranks {' '.join(map(str, args.ranks))} --steps {args.steps}")
+    print("| ranks | dt (s) | engine | ms/step | h for 150 s | CG iterations/step | largest step (um) | speed-up vs "
+          + ref + (" (per step)" if old else " (per simulated s)") + " |")
+    print("|---|---|---|---|---|---|---|---|")
+    for ranks, dt, label, ms, it, disp, up in rows:
+        print(f"| {ranks} | {dt:.3g} | {label} | {ms:.1f} | {ms * 1e-3 * 150.0 / dt / 3600:.1f} | {it:.1f} | {disp:.2f} "
+              f"| {up:.2f} |")
+    source = f"--checkpoint {args.checkpoint}" if args.checkpoint else "--state sheared.data"
+    print(f"\nCommand: python benchmarks/engine_levers.py {source} --compare {args.compare} "
+          f"--levers {' '.join(args.levers)} --dt {' '.join(f'{d:g}' for d in args.dt)} "
+          f"--ranks {' '.join(map(str, args.ranks))} --steps {args.steps}")
 
 
 if __name__ == "__main__":

@@ -45,11 +45,24 @@ from fibrelammps.physics.bonds import peak_tension  # noqa: E402
 from fibrelammps.physics.hydro import jeffery_period  # noqa: E402
 from fibrelammps.physics.reference import lowest_bending_mode  # noqa: E402
 from fibrelammps.scenes.base import Topology  # noqa: E402
+from fibrelammps.scenes.single_fibre import compressed_start  # noqa: E402
 
 L_SEG, D, G = 0.1, 0.019, 16.65
 ZETA = 3 * math.pi * 200.0 * L_SEG
 K = Bending(7.3e10, D, L_SEG).K
 WORK = Path(tempfile.mkdtemp(prefix="fl-se-"))
+#: the implicit step's schemes to run (numerics.implicit_scheme); main() sets them from --schemes
+SCHEMES = ["euler"]
+
+
+def ladder(dts):
+    """(integrator label, integrator, dt, overrides) of the explicit reference, then the implicit
+    step at every dt for every scheme."""
+    out = [("explicit", "explicit", "auto", {})]
+    for scheme in SCHEMES:
+        label = "implicit" if SCHEMES == ["euler"] else f"implicit {scheme}"
+        out += [(label, "implicit", d, {"numerics__implicit_scheme": scheme}) for d in dts]
+    return out
 
 
 def resolve_model(scene: str, **over):
@@ -79,16 +92,16 @@ def case_jeffery(dts):
     n = 25
     T = jeffery_period(n, L_SEG, D, G)
     rows = []
-    for integ, dt in [("explicit", "auto")] + [("implicit", d) for d in dts]:
-        sim, out, wall = run("single-fibre", f"jeff-{integ}-{dt}", fibres__length="2.5 mm", flow__shear_rate=f"{G} 1/s",
+    for label, integ, dt, extra in ladder(dts):
+        sim, out, wall = run("single-fibre", f"jeff-{label}-{dt}", fibres__length="2.5 mm", flow__shear_rate=f"{G} 1/s",
                              fibres__initial_angle="90 deg", hydro__rotational_friction_fix="plugin",
                              numerics__integrator=integ, run__timestep=dt, run__duration=f"{0.56 * T} s",
-                             run__output_interval=f"{T / 400} s")
+                             run__output_interval=f"{T / 400} s", **extra)
         d = read_dump(out / "traj.lammpsdump")
         t = d.steps * sim.model.dt
         ang = angle_in_shear_plane(d.positions())
         period = tumbling_period(t, ang)
-        rows.append(dict(integrator=integ, dt=sim.model.dt, period=period, wall_per_s=wall / (0.56 * T)))
+        rows.append(dict(integrator=label, dt=sim.model.dt, period=period, wall_per_s=wall / (0.56 * T)))
     ref = rows[0]["period"]
     for r in rows:
         r["err_vs_ref"] = r["period"] / ref - 1
@@ -104,15 +117,16 @@ def case_relaxation(dts):
     topo = Topology.from_chains([x0], np.array([2.0, 1.2, 1.2]), 1e-7)
     t_end = 2.0 / rate
     rows = []
-    for integ, dt in [("explicit", "auto")] + [("implicit", d) for d in dts]:
-        sim, out, wall = run("single-fibre", f"relax-{integ}-{dt}", topology=topo, fibres__length=f"{0.1 * n:.1f} mm",
+    for label, integ, dt, extra in ladder(dts):
+        sim, out, wall = run("single-fibre", f"relax-{label}-{dt}", topology=topo, fibres__length=f"{0.1 * n:.1f} mm",
                              flow__shear_rate="0 1/s", hydro__rotational_friction=False, numerics__integrator=integ,
-                             run__timestep=dt, run__duration=f"{t_end} s", run__output_interval=f"{t_end / 40} s")
+                             run__timestep=dt, run__duration=f"{t_end} s", run__output_interval=f"{t_end / 40} s",
+                             **extra)
         d = read_dump(out / "traj.lammpsdump")
         t = d.steps * sim.model.dt
         amp = mode_amplitude(d.positions(), shape)
         fit = -np.polyfit(t, np.log(amp), 1)[0]
-        rows.append(dict(integrator=integ, dt=sim.model.dt, lambda_dt=sim.model.dt * rate, rate=fit,
+        rows.append(dict(integrator=label, dt=sim.model.dt, lambda_dt=sim.model.dt * rate, rate=fit,
                          err_vs_beam_theory=fit / rate - 1,
                          implicit_euler_rate=math.log1p(sim.model.dt * rate) / sim.model.dt, wall_per_s=wall / t_end))
     return pd.DataFrame(rows), rate
@@ -120,14 +134,7 @@ def case_relaxation(dts):
 
 def case_buckling(dts, seed=4):
     n = 25
-    rng = np.random.default_rng(seed)
-    phi = math.radians(170.0)
-    t_hat, n_hat = np.array([math.cos(phi), math.sin(phi), 0.0]), np.array([-math.sin(phi), math.cos(phi), 0.0])
-    s = (np.arange(n) - (n - 1) / 2) * L_SEG
-    bend = 1e-3 * L_SEG * (np.cos(math.pi * s / s[-1]) + 0.3 * rng.normal(size=n))
-    box = np.array([4.0, 4.0, 1.0])
-    x0 = box / 2 + s[:, None] * t_hat + bend[:, None] * n_hat
-    topo = Topology.from_chains([x0], box, 1e-7)
+    topo = compressed_start(n, L_SEG, 170.0, seed=seed)
     duration = 10.0 / G
     # the implicit model's bond springs are stiffer (at least 100 K/l^2); the reference is the
     # explicit scheme with those springs (max_bond_strain chosen to give them), the explicit
@@ -137,9 +144,9 @@ def case_buckling(dts, seed=4):
     matched = peak_tension(ZETA, G, L_SEG, n) / (k_implicit * L_SEG)
     rows = []
     cases = [("explicit, implicit's springs", "auto", dict(numerics__max_bond_strain=matched)),
-             ("explicit, own springs", "auto", {})] + [("implicit", d, {}) for d in dts]
+             ("explicit, own springs", "auto", {})] + [(lab, d, ex) for lab, _, d, ex in ladder(dts)[1:]]
     for label, dt, extra in cases:
-        integ = label.split(",")[0]
+        integ = label.split(",")[0].split()[0]
         sim, out, wall = run("single-fibre", f"buck-{label}-{dt}", topology=topo, fibres__length="2.5 mm",
                              flow__shear_rate=f"{G} 1/s", hydro__rotational_friction_fix="plugin",
                              numerics__integrator=integ, run__timestep=dt, run__duration=f"{duration} s",
@@ -160,14 +167,14 @@ def case_buckling(dts, seed=4):
 def case_cell(dts, seeds, duration):
     rows = []
     for seed in seeds:
-        for integ, dt in [("explicit", "auto")] + [("implicit", d) for d in dts]:
-            sim, out, wall = run("couette", f"cell-{seed}-{integ}-{dt}", contact__A="250 mN", run__seed=seed,
+        for label, integ, dt, extra in ladder(dts):
+            sim, out, wall = run("couette", f"cell-{seed}-{label}-{dt}", contact__A="250 mN", run__seed=seed,
                                  run__duration=f"{duration} s", run__output_interval=f"{duration / 20} s",
                                  breakage__model="critical", breakage__critical_radius="200 um",
-                                 numerics__integrator=integ, run__timestep=dt)
+                                 numerics__integrator=integ, run__timestep=dt, **extra)
             last = pd.read_csv(out / "lengths.csv").iloc[-1]
             n_breaks = len(pd.read_csv(out / "breaks.csv"))
-            rows.append(dict(seed=seed, integrator=integ, dt=sim.model.dt, Ln_mm=last.Ln_mm, Lw_mm=last.Lw_mm,
+            rows.append(dict(seed=seed, integrator=label, dt=sim.model.dt, Ln_mm=last.Ln_mm, Lw_mm=last.Lw_mm,
                              breaks=n_breaks, wall_per_s=wall / duration))
     return pd.DataFrame(rows)
 
@@ -190,7 +197,10 @@ def main(argv=None):
     ap.add_argument("--cell-duration", type=float, default=0.2, help="s")
     ap.add_argument("--dts", nargs="+", default=["3e-5 s", "6e-5 s", "1.2e-4 s", "2.4e-4 s", "4.8e-4 s"])
     ap.add_argument("--cases", nargs="+", default=["a", "b", "c", "d"])
+    ap.add_argument("--schemes", nargs="+", default=["euler"], choices=["euler", "bdf2"],
+                    help="the implicit step's schemes (numerics.implicit_scheme), each over the dt ladder")
     args = ap.parse_args(argv)
+    SCHEMES[:] = args.schemes
     print("# Speed against error: explicit and implicit steps\n")
     print("Every run through the engine, one after the other on this machine (2 cores, serial). "
           "'wall_per_s' is wall seconds per simulated second of that scene. G dt = 1e-3 at dt = 6e-5 s.\n")
@@ -213,15 +223,16 @@ def main(argv=None):
         print(fmt(df, ["seed", "integrator", "dt", "Ln_mm", "Lw_mm", "breaks", "wall_per_s"]))
         ex = df[df.integrator == "explicit"].set_index("seed")
         summary = []
-        for dt, g in df[df.integrator == "implicit"].groupby("dt"):
+        for (label, dt), g in df[df.integrator != "explicit"].groupby(["integrator", "dt"], sort=False):
             g = g.set_index("seed")
-            summary.append(dict(dt=dt, mean_dLn_mm=(g.Ln_mm - ex.Ln_mm).mean(), mean_dLw_mm=(g.Lw_mm - ex.Lw_mm).mean(),
+            summary.append(dict(integrator=label, dt=dt, mean_dLn_mm=(g.Ln_mm - ex.Ln_mm).mean(), mean_dLw_mm=(g.Lw_mm - ex.Lw_mm).mean(),
                                 mean_dbreaks=(g.breaks - ex.breaks).mean(), mean_abs_dbreaks=(g.breaks - ex.breaks).abs().mean(),
                                 speedup=ex.wall_per_s.mean() / g.wall_per_s.mean()))
         print("Implicit minus explicit, same seed, averaged over seeds; the explicit seed-to-seed spread (std) is "
               f"Ln {ex.Ln_mm.std():.4f} mm, Lw {ex.Lw_mm.std():.4f} mm, breaks {ex.breaks.std():.2f}.\n")
-        print(fmt(pd.DataFrame(summary), ["dt", "mean_dLn_mm", "mean_dLw_mm", "mean_dbreaks", "mean_abs_dbreaks", "speedup"]))
-    print(f"Command: python benchmarks/speed_error.py --seeds {args.seeds} --cell-duration {args.cell_duration:g}")
+        print(fmt(pd.DataFrame(summary), ["integrator", "dt", "mean_dLn_mm", "mean_dLw_mm", "mean_dbreaks", "mean_abs_dbreaks", "speedup"]))
+    print(f"Command: python benchmarks/speed_error.py --seeds {args.seeds} --cell-duration {args.cell_duration:g} "
+          f"--cases {' '.join(args.cases)} --schemes {' '.join(args.schemes)} --dts {' '.join(args.dts)}")
 
 
 if __name__ == "__main__":

@@ -52,6 +52,10 @@ class Field:
     auto: bool = False  # the string "auto" is allowed
     off: bool = False  # the string "off" is allowed
     physics: bool = True  # part of the run's identity (hash)
+    # a key added after runs were made: the behaviour they had (a saved config without the key
+    # reads as this, and at this value the key stays out of the run's identity, so that those
+    # runs keep their directories); None: an original key
+    legacy: Any = None
 
 
 SCHEMA: dict[str, Field] = {
@@ -114,6 +118,7 @@ SCHEMA: dict[str, Field] = {
     "numerics.max_bond_strain": Field("float", 0.01, "target bond strain at the estimated peak tension (sets bond stiffness)", lo=0.0, hi=0.2),
     "numerics.max_strain_per_step": Field("float", 1.0e-3, "accuracy limit on G*dt", lo=0.0, hi=0.1),
     "numerics.integrator": Field("choice", "explicit", "overdamped update: 'explicit' (fix brownian: the stiff bonds, joints and contacts limit the step) or 'implicit' (plugin fix fibre/implicit: one linearised implicit Euler step per time step, solved by conjugate gradients; accuracy sets the step)", choices=("explicit", "implicit")),
+    "numerics.implicit_scheme": Field("choice", "bdf2", "implicit: 'bdf2' (the two-step backward differentiation formula, second order: the bonded forces linearised about the state extrapolated from the last two steps, the contacts about the step's start; the same cost per step as Euler's and fewer solver iterations; the first step of a run, after a break or after sub-steps is Euler's) or 'euler' (the linearised implicit Euler step, first order; the scheme of runs made before this key). Measured: a buckling fibre's peak angle -0.3 % at 4.8e-4 s against Euler's -5.4 %, benchmarks/results/speed_error_bdf2.md", choices=("euler", "bdf2"), legacy="euler"),
     "numerics.implicit_tolerance": Field("float", 1.0e-4, "relative residual at which the implicit step's conjugate-gradient solve stops, or sooner by numerics.solve_error (1e-4 alone: its error is ~1e-4 of the time step's own in the paper cell, benchmarks/results/solver_tolerance.md)", lo=0.0, hi=0.1),
     "numerics.solve_error": Field("quantity", "auto", "implicit: the step's solve also stops once no bead's displacement can be off by more than this, nor by more than numerics.solve_error_fraction of the step's own displacement (the bound: the residual over the drag, |r|/zeta, bounds the error's 2-norm over all beads, as zeta I + dt J >= zeta I); it stops at the first of this and numerics.implicit_tolerance. 'auto': D/(5B), at most D/10 (0.4 of the contact law's decay length; on the paper cell's plateau 1.41-1.44x faster than the relative residual 1e-4 alone, 1.2x while it breaks, with one step's error 1 % of its motion, runs/paper/solve_error); 'off': the relative residual alone", dim="mm", positive=True, auto=True, off=True),
     "numerics.solve_error_fraction": Field("float", 0.03, "implicit: the fraction of the step's displacement (2-norm over all beads) that bounds the solve's error with numerics.solve_error", lo=0.0, hi=0.5),
@@ -352,7 +357,8 @@ class Config:
         return tomli_w.dumps(self.as_toml_dict())
 
     def physics_hash(self) -> str:
-        ident = {k: self.raw[k] for k, f in SCHEMA.items() if f.physics}
+        ident = {k: self.raw[k] for k, f in SCHEMA.items()
+                 if f.physics and (f.legacy is None or self.raw[k] != f.legacy)}
         return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
 
@@ -366,9 +372,12 @@ def same_settings(text: str, cfg: "Config") -> bool:
 def canonical_toml(text: str) -> str | None:
     """A saved config (its TOML text) as this version writes it: keys added since it was saved
     take their defaults, so that a run interrupted before a new setting existed still matches
-    its own command. None when the text no longer resolves (a key this version lacks)."""
+    its own command; a key with a ``legacy`` value takes that (the behaviour the run had). None
+    when the text no longer resolves (a key this version lacks)."""
     try:
-        return resolve(overrides=flatten(tomllib.loads(text))).to_toml()
+        saved = flatten(tomllib.loads(text))
+        saved.update({k: f.legacy for k, f in SCHEMA.items() if f.legacy is not None and k not in saved})
+        return resolve(overrides=saved).to_toml()
     except (ConfigError, tomllib.TOMLDecodeError):
         return None
 

@@ -180,6 +180,7 @@ class Simulation:
                              else "delay 0 every 1 check yes"),
             "bend_K": f"{m.bending.K:.12g}",
             "implicit_tol": f"{m.extras['implicit_tolerance']:.6g}",
+            "implicit_scheme": m.extras.get("implicit_scheme", "euler"),
             "solve_error": (" error {:.6g} {:.10g}".format(*m.extras["solve_error"])
                             if m.extras.get("solve_error") else ""),
             "contact_newton": f"{m.extras['contact_newton']} {m.extras['contact_newton_tolerance']:.6g}",

@@ -215,6 +215,7 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
         extras={"ramp_time": to_model(v["flow.ramp_time"]), "ramp_steps": int(v["flow.ramp_steps"]),
                 "check_tolerance": v["breakage.check_tolerance"],
                 "integrator": v["numerics.integrator"], "implicit_tolerance": v["numerics.implicit_tolerance"],
+                "implicit_scheme": v["numerics.implicit_scheme"],
                 "contact_newton": int(v["numerics.contact_newton"]),
                 "contact_newton_tolerance": v["numerics.contact_newton_tolerance"],
                 "contact_prune": None if v["numerics.contact_prune"] == "auto" else to_model(v["numerics.contact_prune"]),

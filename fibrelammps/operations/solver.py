@@ -12,9 +12,10 @@ from .base import Context, Operation
 #: relative to the flow in one step since the last read (mm; the read starts the next interval),
 #: [11] the longest bond past l_max that the contact style met or the fix's end-of-step check saw since the
 #: last read (mm; 0: none), [12] the deepest overlap 1 - d/D past D/2 that a step carried a contact pair
-#: into, seen by the fix's end-of-step check since the last read (0: none)
-_LARGEST, _SOLVES, _ITERATIONS, _NEWTON, _NEWTON_STEPS, _DISPLACEMENT, _STRETCHED, _OVERLAP = 2, 5, 6, 7, 8, 9, 10, 11
-_KEYS = ("solves", "iterations", "largest", "newton", "newton_steps")
+#: into, seen by the fix's end-of-step check since the last read (0: none), [13] steps taken by BDF2
+#: (numerics.implicit_scheme = 'bdf2'; the rest are Euler's: a run's first, after a break, after sub-steps)
+_LARGEST, _SOLVES, _ITERATIONS, _NEWTON, _NEWTON_STEPS, _DISPLACEMENT, _STRETCHED, _OVERLAP, _BDF2 = 2, 5, 6, 7, 8, 9, 10, 11, 12
+_KEYS = ("solves", "iterations", "largest", "newton", "newton_steps", "bdf2_steps")
 
 
 class ImplicitSolverStats(Operation):
@@ -34,7 +35,8 @@ class ImplicitSolverStats(Operation):
 
     def _counts(self, sim) -> dict:
         return {"solves": int(self._read(sim, _SOLVES)), "iterations": int(self._read(sim, _ITERATIONS)),
-                "newton": int(self._read(sim, _NEWTON)), "newton_steps": int(self._read(sim, _NEWTON_STEPS))}
+                "newton": int(self._read(sim, _NEWTON)), "newton_steps": int(self._read(sim, _NEWTON_STEPS)),
+                "bdf2_steps": int(self._read(sim, _BDF2))}
 
     def displacement(self, sim) -> float:
         """The largest displacement of a bead relative to the flow in one step since the last
@@ -75,4 +77,5 @@ class ImplicitSolverStats(Operation):
                                     "max_iterations": self.now["largest"],
                                     "contact_newton_iterations": self.now["newton"],
                                     "steps_with_contact_newton": self.now["newton_steps"],
+                                    "bdf2_steps": self.now["bdf2_steps"],
                                     "largest_step_displacement_um": 1e3 * self.largest_step}}

@@ -40,3 +40,21 @@ class SingleFibre(Scene):
         s = (np.arange(n) - (n - 1) / 2.0) * l
         chain = centre + s[:, None] * t
         return Topology.from_chains([chain], box, model.segment_mass, info={"initial_angle_rad": phi})
+
+
+def compressed_start(n: int, l: float, angle_deg: float = 170.0, bend: float = 1e-3, seed: int = 4,
+                     box=(4.0, 4.0, 1.0)):
+    """A near-straight n-bead chain (segments ``l``, mm) at ``angle_deg`` to the flow in the
+    shear plane, in the compressional quadrant when between 90 and 180 deg, with a small seeded
+    bend (a half-wave of ``bend`` * l plus 30 % noise, normal to it in the plane) that the flow's
+    compression buckles: the buckling case of the speed-against-error benchmark and its test.
+    Returns its Topology, centred in ``box`` (mm)."""
+    rng = np.random.default_rng(seed)
+    phi = math.radians(angle_deg)
+    t_hat = np.array([math.cos(phi), math.sin(phi), 0.0])
+    n_hat = np.array([-math.sin(phi), math.cos(phi), 0.0])
+    s = (np.arange(n) - (n - 1) / 2) * l
+    offset = bend * l * (np.cos(math.pi * s / s[-1]) + 0.3 * rng.normal(size=n))
+    box = np.asarray(box, float)
+    x0 = box / 2 + s[:, None] * t_hat + offset[:, None] * n_hat
+    return Topology.from_chains([x0], box, 1e-7)

@@ -21,20 +21,12 @@
 #include <cmath>
 #include <cstdio>
 
+#include "../common/fibre_bend_force.h"
 #include "../common/fibre_plugin.h"
 
 using namespace LAMMPS_NS;
 
 namespace {
-
-// alpha / sin(alpha) with a series for small alpha; large near a full fold (alpha -> pi),
-// which only a broken simulation reaches: cap it so the force stays finite.
-inline double alpha_over_sin(double alpha, double s)
-{
-  if (alpha < 1.0e-4) return 1.0 + alpha * alpha / 6.0;
-  if (s < 1.0e-8) s = 1.0e-8;
-  return alpha / s;
-}
 
 class AngleFibreBend : public Angle {
  public:
@@ -65,33 +57,13 @@ class AngleFibreBend : public Angle {
       int i3 = anglelist[n][2];
       int type = anglelist[n][3];
 
-      double d1x = x[i1][0] - x[i2][0], d1y = x[i1][1] - x[i2][1], d1z = x[i1][2] - x[i2][2];
-      double d2x = x[i3][0] - x[i2][0], d2y = x[i3][1] - x[i2][1], d2z = x[i3][2] - x[i2][2];
-      double rsq1 = d1x * d1x + d1y * d1y + d1z * d1z;
-      double rsq2 = d2x * d2x + d2y * d2y + d2z * d2z;
-      double r1 = sqrt(rsq1), r2 = sqrt(rsq2);
-
-      double c = (d1x * d2x + d1y * d2y + d1z * d2z) / (r1 * r2);
-      double cx = d1y * d2z - d1z * d2y, cy = d1z * d2x - d1x * d2z, cz = d1x * d2y - d1y * d2x;
-      double s = sqrt(cx * cx + cy * cy + cz * cz) / (r1 * r2);
-      double alpha = atan2(s, -c);    // bend angle in [0, pi], accurate near 0
+      double d1[3] = {x[i1][0] - x[i2][0], x[i1][1] - x[i2][1], x[i1][2] - x[i2][2]};
+      double d2[3] = {x[i3][0] - x[i2][0], x[i3][1] - x[i2][1], x[i3][2] - x[i2][2]};
+      double f1[3], f3[3];
+      const double alpha = fibre_bend_force(k[type], d1, d2, f1, f3);
 
       double eangle = 0.0;
       if (eflag) eangle = 0.5 * k[type] * alpha * alpha;
-
-      // dE/dc = K alpha/sin(alpha), so F1 = -dE/dc dc/dx1 (the cosine style with K -> K alpha/sin)
-      double a = k[type] * alpha_over_sin(alpha, s);
-      double a11 = a * c / rsq1;
-      double a12 = -a / (r1 * r2);
-      double a22 = a * c / rsq2;
-
-      double f1[3], f3[3];
-      f1[0] = a11 * d1x + a12 * d2x;
-      f1[1] = a11 * d1y + a12 * d2y;
-      f1[2] = a11 * d1z + a12 * d2z;
-      f3[0] = a22 * d2x + a12 * d1x;
-      f3[1] = a22 * d2y + a12 * d1y;
-      f3[2] = a22 * d2z + a12 * d1z;
 
       if (newton_bond || i1 < nlocal) {
         f[i1][0] += f1[0]; f[i1][1] += f1[1]; f[i1][2] += f1[2];
@@ -103,7 +75,7 @@ class AngleFibreBend : public Angle {
         f[i3][0] += f3[0]; f[i3][1] += f3[1]; f[i3][2] += f3[2];
       }
       if (evflag)
-        ev_tally(i1, i2, i3, nlocal, newton_bond, eangle, f1, f3, d1x, d1y, d1z, d2x, d2y, d2z);
+        ev_tally(i1, i2, i3, nlocal, newton_bond, eangle, f1, f3, d1[0], d1[1], d1[2], d2[0], d2[1], d2[2]);
     }
   }
 

@@ -1,8 +1,9 @@
 // fix fibre/implicit: the overdamped update of the bead chains as one linearised implicit
-// Euler step, so that the stiff bonds, joints and contacts do not limit the time step.
+// Euler step (or, with scheme bdf2, a BDF2 step on the same linear system: bdf2_rhs() and the
+// README), so that the stiff bonds, joints and contacts do not limit the time step.
 //
 //   fix ID group fibre/implicit zeta bend K [tol T] [error ETA EPS] [maxiter N] [contacts N E]
-//       [precondition sgs|jacobi] [stretch retry|error] [reneighbor shear|lammps]
+//       [precondition sgs|jacobi] [stretch retry|error] [reneighbor shear|lammps] [scheme euler|bdf2]
 //
 // Model. Each bead moves with the flow plus its force over its drag, zeta (x' - x)/dt =
 // zeta u(x') + F(x'). Linearising F(x') = F(x) - J (x' - x) and leaving the affine part to
@@ -70,7 +71,8 @@
 // Output: a global vector [1] CG iterations of the last step, [2] mean iterations per step,
 // [3] largest iterations, [4] relative residual of the last step, [5] re-neighbourings
 // this fix asked for, [6] steps solved, [7] iterations summed over them, [8] contact (Newton)
-// iterations summed, [9] steps that took any (since the fix was defined).
+// iterations summed, [9] steps that took any (since the fix was defined), ..., [13] steps taken
+// by BDF2.
 //
 // Contact iterations (contacts N E): Newton on the exponential contact law within the step,
 // see newton_contacts() and the README.
@@ -92,6 +94,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <mpi.h>
@@ -99,6 +102,7 @@
 #include <vector>
 
 #include "../common/fibre_affine.h"
+#include "../common/fibre_bend_force.h"
 #include "../common/fibre_geometry.h"
 #include "../common/fibre_jacobian.h"
 #include "../common/fibre_plugin.h"
@@ -142,7 +146,7 @@ class FixFibreImplicit : public Fix {
     if (narg < 6 || strcmp(arg[4], "bend") != 0)
       error->all(FLERR, "Illegal fix fibre/implicit command: fix ID all fibre/implicit zeta bend K "
                         "[tol T] [error ETA EPS] [maxiter N] [contacts N E] [precondition sgs|jacobi] "
-                        "[stretch retry|error] [reneighbor shear|lammps]");
+                        "[stretch retry|error] [reneighbor shear|lammps] [scheme euler|bdf2]");
     zeta = utils::numeric(FLERR, arg[3], false, lmp);
     kbend = utils::numeric(FLERR, arg[5], false, lmp);
     if (zeta <= 0.0) error->all(FLERR, "fix fibre/implicit: zeta must be > 0");
@@ -199,13 +203,21 @@ class FixFibreImplicit : public Fix {
           shear_check = false;
         else
           error->all(FLERR, "fix fibre/implicit: reneighbor must be shear or lammps");
+      } else if (strcmp(arg[iarg], "scheme") == 0) {
+        // scheme bdf2: the two-step backward differentiation formula, second order (README)
+        if (strcmp(arg[iarg + 1], "bdf2") == 0)
+          bdf2 = true;
+        else if (strcmp(arg[iarg + 1], "euler") == 0)
+          bdf2 = false;
+        else
+          error->all(FLERR, "fix fibre/implicit: scheme must be euler or bdf2");
       } else
         error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, error, maxiter, contacts, precondition, "
-                   "stretch or reneighbor", arg[iarg]);
+                   "stretch, reneighbor or scheme", arg[iarg]);
     }
     time_integrate = 1;
     vector_flag = 1;
-    size_vector = 12;
+    size_vector = 13;
     if (shear_check) {
       force_reneighbor = 1;
       next_reneighbor = -1;
@@ -215,6 +227,83 @@ class FixFibreImplicit : public Fix {
     comm_forward = 3;
     comm_reverse = 9;
     dynamic_group_allow = 0;
+    // the last step's displacement per atom travels with its atom (BDF2's history), and is
+    // written to restart files with the step it belongs to: a run continued from a checkpoint
+    // takes the same BDF2 step as the uninterrupted one
+    maxexchange = HW;
+    restart_global = 1;
+    restart_peratom = 1;
+    grow_arrays(atom->nmax);
+    atom->add_callback(Atom::GROW);
+    atom->add_callback(Atom::RESTART);
+  }
+
+  ~FixFibreImplicit() override
+  {
+    if (atom) {
+      atom->delete_callback(id, Atom::GROW);
+      atom->delete_callback(id, Atom::RESTART);
+    }
+  }
+
+  void write_restart(FILE *fp) override
+  {
+    if (comm->me != 0) return;
+    const double list[4] = {(double) hist_step, hist_dt, (double) hist_nbonds, (double) hist_nangles};
+    const int size = (int) sizeof(list);
+    fwrite(&size, sizeof(int), 1, fp);
+    fwrite(list, sizeof(double), 4, fp);
+  }
+
+  void restart(char *buf) override
+  {
+    const double *list = (const double *) buf;
+    hist_step = (bigint) list[0];
+    hist_dt = list[1];
+    hist_nbonds = (bigint) list[2];
+    hist_nangles = (bigint) list[3];
+  }
+
+  int pack_restart(int i, double *buf) override
+  {
+    buf[0] = HW + 1;
+    for (int k = 0; k < HW; k++) buf[1 + k] = hist[HW * (size_t) i + k];
+    return HW + 1;
+  }
+
+  void unpack_restart(int nlocal, int nth) override
+  {
+    double **extra = atom->extra;
+    int m = 0;
+    for (int i = 0; i < nth; i++) m += (int) extra[nlocal][m];
+    m++;
+    for (int k = 0; k < HW; k++) hist[HW * (size_t) nlocal + k] = extra[nlocal][m++];
+  }
+
+  int maxsize_restart() override { return HW + 1; }
+
+  int size_restart(int) override { return HW + 1; }
+
+  void grow_arrays(int nmax) override
+  {
+    hist.resize(HW * (size_t) nmax, 0.0);
+  }
+
+  void copy_arrays(int i, int j, int) override
+  {
+    for (int k = 0; k < HW; k++) hist[HW * (size_t) j + k] = hist[HW * (size_t) i + k];
+  }
+
+  int pack_exchange(int i, double *buf) override
+  {
+    for (int k = 0; k < HW; k++) buf[k] = hist[HW * (size_t) i + k];
+    return HW;
+  }
+
+  int unpack_exchange(int nlocal, double *buf) override
+  {
+    for (int k = 0; k < HW; k++) hist[HW * (size_t) nlocal + k] = buf[k];
+    return HW;
   }
 
   int setmask() override
@@ -237,6 +326,7 @@ class FixFibreImplicit : public Fix {
       bond_r0 = (double *) force->bond->extract("r0", dim);
       if (!bond_k || !bond_r0) error->all(FLERR, "fix fibre/implicit: cannot read the harmonic bond coefficients");
     }
+    pred_joints = force->angle && kbend > 0.0 && utils::strmatch(force->angle_style, "^fibre/bend");
     jac = nullptr;
     if (force->pair) {
       Pair *p = force->pair_match("fibre/contact", 1, 0);
@@ -436,6 +526,7 @@ class FixFibreImplicit : public Fix {
     if (n == 6) return (double) iter_sum;
     if (n == 7) return (double) newton_sum;
     if (n == 8) return (double) newton_steps;
+    if (n == 12) return (double) bdf2_steps;
     double all = 0.0;
     if (n == 10) {
       // [10]: the longest bond past l_max that the contact style met or guard_bonds() saw
@@ -552,6 +643,18 @@ class FixFibreImplicit : public Fix {
   std::vector<tagint> prev_tag;    // the last step's displacement by atom ID (warm start)
   std::vector<double> prev_sol;
   double prev_dt = 0.0;
+  // scheme bdf2: hist holds, per atom, the last step's displacement and 1 where it has one (it
+  // migrates with the atom); hist_step is that step (-1: none, e.g. after a run's set-up)
+  bool bdf2 = false;
+  static constexpr int HW = 7;    // per atom: delta_prev (3), its step's bonded force (3), 1 if set
+  std::vector<double> hist;
+  std::vector<double> fbond;    // this step's bonded forces (BDF2)
+  bool pred_joints = false;     // BDF2 extrapolates the joints' forces (angle style fibre/bend)
+  bigint hist_nbonds = -1, hist_nangles = -1;    // the topology it belongs to (a break: Euler)
+  bigint hist_step = -1;
+  double hist_dt = 0.0;
+  double zdiag = 1.0;    // the drag's coefficient in this step's matrix: zeta (Euler), a0 zeta (BDF2)
+  bigint bdf2_steps = 0;
   double *cvec = nullptr;    // the vector being communicated
   int comm_mode = COMM_VEC;
   std::vector<BondLink> bonds;
@@ -659,17 +762,29 @@ class FixFibreImplicit : public Fix {
   // y += J v (y, v over owned + ghost atoms, 3 per atom)
   void apply_J(const double *v, double *y) const
   {
+    apply_bonded(v, y, true);
+    apply_contacts(v, y);
+  }
+
+  // the bonds' and (with_joints) the joints' share of y += J v
+  void apply_bonded(const double *v, double *y, bool with_joints) const
+  {
     for (const BondLink &b : bonds) {
       const double *vi = &v[3 * b.i], *vj = &v[3 * b.j];
       double d[3] = {vi[0] - vj[0], vi[1] - vj[1], vi[2] - vj[2]};
       bond_response(b, d, y);
     }
+    if (!with_joints) return;
     for (const JointLink &jl : joints) {
       const double *vi = &v[3 * jl.i], *vj = &v[3 * jl.j], *vk = &v[3 * jl.k];
       double da[3] = {vj[0] - vi[0], vj[1] - vi[1], vj[2] - vi[2]};
       double db[3] = {vk[0] - vj[0], vk[1] - vj[1], vk[2] - vj[2]};
       joint_response(jl, da, db, y);
     }
+  }
+
+  void apply_contacts(const double *v, double *y) const
+  {
     // contacts, from the packed copy (see pack_contacts): y_a += (sum_b g_b . v_b) g_a
     const size_t nc = ca.size() / 4;
     for (size_t l = 0; l < nc; l++) {
@@ -759,17 +874,20 @@ class FixFibreImplicit : public Fix {
 
   // y = J u for the affine flow u = M x: each link sees the flow across itself, M times its
   // own separation vector, so periodic images need no care
-  void flow_term(double *y) const
+  // (with_bonds, with_joints false: the contacts' share, and the joints' with with_joints)
+  void flow_term(double *y, bool with_bonds = true, bool with_joints = true) const
   {
     double M[3][3];
     fibre_affine_rate(domain->h_rate, domain->h_inv, M);
     auto mul = [&](const double *d, double *out) { fibre_affine_apply(M, d, out); };
     double **x = atom->x;
+    if (with_bonds)
     for (const BondLink &b : bonds) {
       double d[3] = {x[b.i][0] - x[b.j][0], x[b.i][1] - x[b.j][1], x[b.i][2] - x[b.j][2]}, du[3];
       mul(d, du);
       bond_response(b, du, y);
     }
+    if (with_joints)
     for (const JointLink &jl : joints) {
       double a[3], bb[3], da[3], db[3];
       for (int k = 0; k < 3; k++) {
@@ -1017,7 +1135,7 @@ class FixFibreImplicit : public Fix {
       const double *blk = &blocks[9 * chain_atoms[m]];
       for (int a = 0; a < 3; a++)
         for (int b = 0; b <= a; b++) band[(size_t) BW1 * (3 * m + a) + (a - b)] = dt * blk[3 * a + b];
-      for (int a = 0; a < 3; a++) band[(size_t) BW1 * (3 * m + a)] += zeta;
+      for (int a = 0; a < 3; a++) band[(size_t) BW1 * (3 * m + a)] += zdiag;
     }
     // the block coupling rows of position mr to columns of position mc (|mr - mc| in 1..2): adds
     // scale * (the 3x3 matrix given row by row) to the lower triangle
@@ -1091,7 +1209,7 @@ class FixFibreImplicit : public Fix {
         // every pivot of zeta I + dt J (J PSD) is at least its smallest eigenvalue, zeta: one
         // below is round-off or a band that holds part of a term, and a tiny pivot would
         // amplify the preconditioned residual by 1/sqrt(s) (a stalled CG); zeta keeps P SPD
-        if (!(s >= zeta)) s = zeta;
+        if (!(s >= zdiag)) s = zdiag;
         Lr[0] = 1.0 / sqrt(s);
       }
     }
@@ -1287,7 +1405,7 @@ class FixFibreImplicit : public Fix {
     for (int i = 0; i < nlocal; i++) {
       const bool in = mask[i] & groupbit;
       for (int k = 0; k < 3; k++) {
-        const double a = in ? zeta * v[3 * i + k] + dt * out[3 * i + k] : 0.0;
+        const double a = in ? zdiag * v[3 * i + k] + dt * out[3 * i + k] : 0.0;
         out[3 * i + k] = a;
         vq += v[3 * i + k] * a;
       }
@@ -1316,6 +1434,99 @@ class FixFibreImplicit : public Fix {
     }
   }
 
+  // The forces of the bonds (harmonic) and, with pred_joints, of the joints (fibre/bend, the
+  // angle style's own formula), on owned atoms (fb: owned + ghost entries, reverse-summed):
+  // the part of the force that BDF2 extrapolates (bdf2_rhs()).
+  void bonded_forces(double *fb)
+  {
+    const int nall = atom->nlocal + atom->nghost;
+    std::fill(fb, fb + 3 * (size_t) nall, 0.0);
+    double **x = atom->x;
+    if (force->bond) {
+      int **bl = neighbor->bondlist;
+      for (int n = 0; n < neighbor->nbondlist; n++) {
+        const int type = bl[n][2];
+        if (type <= 0) continue;
+        const int i = bl[n][0], j = bl[n][1];
+        double d[3] = {x[i][0] - x[j][0], x[i][1] - x[j][1], x[i][2] - x[j][2]};
+        const double len = sqrt(dot3(d, d));
+        const double fl = -2.0 * bond_k[type] * (len - bond_r0[type]) / len;
+        for (int k = 0; k < 3; k++) {
+          fb[3 * i + k] += fl * d[k];
+          fb[3 * j + k] -= fl * d[k];
+        }
+      }
+    }
+    if (pred_joints) {
+      int **al = neighbor->anglelist;
+      for (int n = 0; n < neighbor->nanglelist; n++) {
+        if (al[n][3] <= 0) continue;
+        const int i1 = al[n][0], i2 = al[n][1], i3 = al[n][2];
+        double d1[3], d2[3], f1[3], f3[3];
+        for (int k = 0; k < 3; k++) {
+          d1[k] = x[i1][k] - x[i2][k];
+          d2[k] = x[i3][k] - x[i2][k];
+        }
+        fibre_bend_force(kbend, d1, d2, f1, f3);
+        for (int k = 0; k < 3; k++) {
+          fb[3 * i1 + k] += f1[k];
+          fb[3 * i2 + k] -= f1[k] + f3[k];
+          fb[3 * i3 + k] += f3[k];
+        }
+      }
+    }
+    reverse(fb);
+  }
+
+  // BDF2's right-hand side beyond Euler's (in r, owned atoms), with fb the bonded forces of this
+  // step (bonded_forces()). The bonded part of the force is linearised about the extrapolated
+  // state x_p = x_n + w (x_n - x_n-1), not about x_n: F_b(x') = F_b,p - J_b (x' - x_p), F_b,p =
+  // (1 + w) F_b,n - w F_b,n-1, so that the part of their stiffness that J leaves out (a
+  // compressed bond's negative transverse stiffness, a bent joint's beyond its straight-state
+  // Hessian) errs by O(dt^2) per step, not O(dt): linearised about x_n the scheme stays first
+  // order (measured: a buckling fibre's peak angle, benchmarks/results/speed_error_bdf2.md).
+  // With x' - x_p = (I + dt M)(delta - w delta_n) + O(dt^3) (fix deform maps the corrected
+  // positions: a step's displacement is dt u_n + (I + dt M) delta) their flow terms cancel.
+  // Contacts (and joints without pred_joints) stay linearised about x_n, as in the Euler step:
+  // extrapolated, the exponential law's fast changes and the pairs entering and leaving make
+  // the step unstable in a dense cell (measured: sub-steps everywhere at 1e-4 s), and their
+  // Newton iterations assume that line. So
+  //   (a0 zeta + dt J) delta = (a2 zeta + w dt J_b) (I - dt M) delta_n + dt F_n
+  //                            + w dt (F_b,n - F_b,n-1) - dt^2 J_c u,
+  // (I - dt M) delta_n being the last step's non-affine displacement carried back by the flow's
+  // map (a0, a2: see solve(); the J_c u term is added by solve()).
+  void bdf2_rhs(double w, double a2, const double *fb)
+  {
+    const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
+    const double dt = update->dt;
+    int *mask = atom->mask;
+    double M[3][3];
+    fibre_affine_rate(domain->h_rate, domain->h_inv, M);
+    // d = (I - dt M) delta_n (in p), and J_b d over owned and ghost atoms (in q)
+    if (p.size() < 3 * (size_t) nall) p.resize(3 * (size_t) nall + 3, 0.0);
+    std::fill(p.begin(), p.end(), 0.0);
+    for (int i = 0; i < nlocal; i++) {
+      const double *h = &hist[HW * (size_t) i];
+      if (!(h[6] > 0.0)) continue;
+      double md[3];
+      fibre_affine_apply(M, h, md);
+      for (int k = 0; k < 3; k++) p[3 * i + k] = h[k] - dt * md[k];
+    }
+    forward(p.data());
+    std::fill(q.begin(), q.end(), 0.0);
+    apply_bonded(p.data(), q.data(), pred_joints);
+    reverse(q.data());
+    for (int i = 0; i < nlocal; i++) {
+      const double *h = &hist[HW * (size_t) i];
+      if (!(mask[i] & groupbit) || !(h[6] > 0.0)) continue;
+      for (int k = 0; k < 3; k++)
+        r[3 * i + k] += a2 * zeta * p[3 * i + k] + w * dt * (fb[3 * i + k] - h[3 + k]) + w * dt * q[3 * i + k];
+    }
+    std::fill(p.begin(), p.end(), 0.0);
+    std::fill(q.begin(), q.end(), 0.0);
+    bdf2_steps++;
+  }
+
   void solve()
   {
     const int nlocal = atom->nlocal, nall = nlocal + atom->nghost;
@@ -1333,17 +1544,43 @@ class FixFibreImplicit : public Fix {
       wf.assign(3 * (size_t) nlocal + 3, 0.0);
       lz.assign(3 * (size_t) nlocal + 3, 0.0);
     }
+    // BDF2 (scheme bdf2) where the last step's displacement is this run's previous step:
+    // a0 zeta delta = a2 zeta delta_prev + dt F(x'), a0 = (1 + 2w)/(1 + w), a2 = w^2/(1 + w),
+    // w = dt/dt_prev (the step ratio; variable-step BDF2 is zero-stable for w < 1 + sqrt 2);
+    // else the Euler step, a0 = 1, a2 = 0
+    double a2 = 0.0;
+    zdiag = zeta;
+    double w = 0.0;
+    if (bdf2 && hist_step >= 0 && hist_step == update->ntimestep - 1 && hist_dt > 0.0 &&
+        hist_nbonds == atom->nbonds && hist_nangles == atom->nangles) {
+      w = dt / hist_dt;
+      if (w > 0.0 && w <= 2.0) {
+        zdiag = zeta * (1.0 + 2.0 * w) / (1.0 + w);
+        a2 = w * w / (1.0 + w);
+      } else
+        w = 0.0;
+    }
     links();
     prepare_matrix(nall);
 
-    // right-hand side b = dt F - dt^2 J u (in r)
-    flow_term(r.data());
+    // right-hand side b = dt F - dt^2 J u (in r; r is zero here)
+    // (BDF2 linearises the bonded forces about the extrapolated state, which moved with the
+    // flow already: their flow terms go, bdf2_rhs())
+    if (!(a2 > 0.0))
+      flow_term(r.data());
+    else
+      flow_term(r.data(), false, !pred_joints);
     reverse(r.data());
     double **f = atom->f;
     int *mask = atom->mask;
     for (int i = 0; i < nlocal; i++)
       for (int k = 0; k < 3; k++) r[3 * i + k] = (mask[i] & groupbit) ? dt * f[i][k] - dt * dt * r[3 * i + k] : 0.0;
     zero_ghosts(r.data(), 3);
+    if (bdf2) {
+      fbond.resize(n3 + 3);
+      bonded_forces(fbond.data());
+      if (a2 > 0.0) bdf2_rhs(w, a2, fbond.data());
+    }
 
     const double bnorm = sqrt(dot_local(r.data(), r.data()));
     int it = 0, newton = 0;
@@ -1368,6 +1605,18 @@ class FixFibreImplicit : public Fix {
       for (int k = 0; k < 3; k++) prev_sol[3 * i + k] = sol[3 * i + k];
     }
     prev_dt = dt;
+    for (int i = 0; i < nlocal; i++) {
+      double *h = &hist[HW * (size_t) i];
+      for (int k = 0; k < 3; k++) {
+        h[k] = sol[3 * i + k];
+        h[3 + k] = bdf2 ? fbond[3 * i + k] : 0.0;
+      }
+      h[6] = 1.0;
+    }
+    hist_step = update->ntimestep;
+    hist_dt = dt;
+    hist_nbonds = atom->nbonds;
+    hist_nangles = atom->nangles;
     last_iter = it;
     last_res = res;
     if (it > max_iter_seen) max_iter_seen = it;
@@ -1410,7 +1659,7 @@ class FixFibreImplicit : public Fix {
       MPI_Allreduce(sums, all, 2, MPI_DOUBLE, MPI_SUM, world);
       res = sqrt(all[0]) / bnorm;
       // the displacement's error bound |r| / zeta against ETA |delta| and EPS
-      if (err_rel > 0.0 && sqrt(all[0]) <= zeta * std::min(err_rel * sqrt(all[1]), err_abs)) {
+      if (err_rel > 0.0 && sqrt(all[0]) <= zdiag * std::min(err_rel * sqrt(all[1]), err_abs)) {
         break;
       }
       if (res <= stop) break;

@@ -85,9 +85,13 @@ def test_implicit_step_on_two_ranks_follows_the_serial_run(tmp_path, newton, bou
     dense cell carried the difference to 1.7e-2 of the motion); the breaks still agree. The
     adaptive step's sub-steps are such a threshold too (the fastest bead's displacement, reduced
     over the ranks, against numerics.step_displacement): on with the contact iterations (the
-    defaults), off for the plain linear step."""
+    defaults), off for the plain linear step. (The Euler step: from this unsettled start, its
+    packing's overlaps let go at once, BDF2 carries a round-off difference to 2e-3 of the motion
+    within 100-200 steps, and either scheme does within 100 on straight fibres; the next test
+    checks BDF2 from the settled start.)"""
     args = ["couette", "--set", "run.duration=0.02 s", "--set", "run.output_interval=0.01 s",
-            "--set", "numerics.integrator=implicit", "--set", "run.timestep=1e-4 s",
+            "--set", "numerics.integrator=implicit", "--set", "numerics.implicit_scheme=euler",
+            "--set", "run.timestep=1e-4 s",
             "--set", "numerics.implicit_tolerance=1e-10", "--set", "numerics.solve_error=off",
             "--set", f"numerics.contact_newton={newton}",
             "--set", "numerics.settle_time=0 s",
@@ -101,6 +105,30 @@ def test_implicit_step_on_two_ranks_follows_the_serial_run(tmp_path, newton, bou
     ba, bb = (pd.read_csv(d / "breaks.csv") for d in (a, b))
     assert len(ba) > 5 and ba.iloc[:, :5].equals(bb.iloc[:, :5])  # the same joints, at the same checks
     assert np.allclose(ba.iloc[:, 5], bb.iloc[:, 5], rtol=1e-9 if newton == 0 else 1e-3)
+
+
+def test_bdf2_on_two_ranks_follows_the_serial_run(tmp_path):
+    """BDF2's history (the last step's displacement and bonded forces, per atom) travels with its
+    atoms between the ranks and through the set-ups at every output (chunks of 10 steps): from the
+    settled packing, 40 steps at 1e-4 s with the burst of breaks at R_c = 300 um, the two-rank run
+    ends where the serial one does to round-off, and the same joints break at the same checks.
+    An atom that arrived without its history would take a step short by a third of its last one
+    (~1 um here)."""
+    args = ["couette", "--set", "run.duration=0.004 s", "--set", "run.output_interval=0.001 s",
+            "--set", "numerics.integrator=implicit", "--set", "numerics.implicit_scheme=bdf2",
+            "--set", "run.timestep=1e-4 s", "--set", "numerics.implicit_tolerance=1e-10",
+            "--set", "numerics.solve_error=off", "--set", "numerics.contact_newton=0",
+            "--set", "numerics.step_displacement=off",
+            "--set", "breakage.model=critical", "--set", "breakage.critical_radius=300 um"]
+    a, b = _cli_run(tmp_path, "s", 1, args), _cli_run(tmp_path, "m", 2, args)
+    pa, pb = read_dump(a / "traj.lammpsdump").positions(), read_dump(b / "traj.lammpsdump").positions()
+    assert np.max(np.linalg.norm(pa[-1] - pa[0], axis=-1)) > 1e-3  # the cell did move
+    assert np.max(np.abs(pa - pb)) < 1e-7
+    ba, bb = (pd.read_csv(d / "breaks.csv") for d in (a, b))
+    assert len(ba) > 5 and ba.iloc[:, :5].equals(bb.iloc[:, :5])
+    sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))
+    assert sa["implicit_solver"]["steps"] == sb["implicit_solver"]["steps"] == 40
+    assert sa["implicit_solver"]["bdf2_steps"] == sb["implicit_solver"]["bdf2_steps"] > 10  # (Euler after each break)
 
 
 def test_chunks_run_again_on_two_ranks(tmp_path):

@@ -141,3 +141,28 @@ def test_the_run_lasts_its_duration_within_half_an_output_interval(dt, interval,
     assert bool(said) == off, said  # a user step that moves the interval by > 1 % is said
     if off:
         assert f"every {every} steps" in said[0]
+
+
+def test_a_key_added_after_runs_were_made_keeps_their_directories_and_settings():
+    """numerics.implicit_scheme came after the paper study's first runs, whose saved configs lack
+    it and whose directories are named by the hash of their physics: at its legacy value
+    ('euler', what those runs did) the key is left out of the hash, and a saved config without it
+    reads as that value, so the study's sweep (which pins 'euler') finds its committed runs
+    complete and a resumed run matches its own checkpoint. At the default ('bdf2') the identity
+    differs, as the physics does."""
+    from pathlib import Path
+
+    from fibrelammps.config import same_settings
+    from fibrelammps.sweep import load
+
+    root = Path(__file__).resolve().parents[2]
+    run = root / "runs/paper/work/fig07_08_grid/couette-ecaab6ebfbca"  # made before the key
+    saved = (run / "config.toml").read_text()
+    assert "implicit_scheme" not in saved
+    point = next(p for p in load(root / "studies/sweeps/table2.toml").points
+                 if p.label == "rc200_A500" and p.replicate == 0)
+    assert point.cfg["numerics.implicit_scheme"] == "euler"
+    assert point.cfg.physics_hash() == "ecaab6ebfbca" and same_settings(saved, point.cfg)
+    bdf2 = resolve(file=str(run / "config.toml"), overrides={"numerics.implicit_scheme": "bdf2"})
+    assert bdf2.physics_hash() != "ecaab6ebfbca" and not same_settings(saved, bdf2)
+    assert resolve(scene="couette")["numerics.implicit_scheme"] == "bdf2"  # the default for new runs

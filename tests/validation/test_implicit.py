@@ -2,7 +2,8 @@
 against analytic references, at time steps far beyond the explicit stability limits.
 
 - the lowest bending mode of a near-straight chain decays at the implicit Euler rate
-  ln(1 + lambda dt)/dt of the beam-theory eigenvalue lambda (a wrong step Jacobian changes it);
+  ln(1 + lambda dt)/dt of the beam-theory eigenvalue lambda (a wrong step Jacobian changes it),
+  or by BDF2's recurrence, which converges to beam theory's rate at second order;
 - a loaded cantilever comes to the moment law's large deflection (steady states are exact);
 - the tension of a fibre at 45 degrees in shear is the drag sum (the flow term of the step);
 - a rigid fibre tumbles with Jeffery's period;
@@ -31,25 +32,98 @@ ZETA = 3 * math.pi * 200.0 * L_SEG
 IMPLICIT = dict(numerics__integrator="implicit")
 
 
-@pytest.mark.parametrize("n,lam_dt", [(6, 0.5), (12, 4.0), (9, 30.0)])
-def test_bending_mode_decays_at_the_implicit_euler_rate(tmp_path, n, lam_dt):
+def _relax_lowest_mode(tmp_path, n, dt, steps, scheme, outputs_per_step=1):
+    """The lowest bending mode of a near-straight n-bead chain, let go at rest: its amplitude at
+    every output (``steps`` steps of ``dt``)."""
     rate, shape = lowest_bending_mode(n, L_SEG, K, ZETA)
     shape = shape / np.max(np.abs(shape))
-    explicit_limit = ZETA * L_SEG**2 / (8 * K)  # the zig-zag mode's explicit-Euler bound
-    dt = lam_dt / rate
     x0 = np.column_stack([0.2 + L_SEG * np.arange(n), 0.6 + 1e-4 * L_SEG * shape, np.full(n, 0.6)])
     topo = Topology.from_chains([x0], np.array([2.0, 1.2, 1.2]), 1e-7)
-    steps = min(8, max(2, int(3 / math.log10(1 + lam_dt))))  # stay well above the dump's precision
+    dt = float(dt)
     cfg = make_cfg("single-fibre", fibres__length=f"{0.1 * n:.1f} mm", flow__shear_rate="0 1/s",
-                   hydro__rotational_friction=False, run__timestep=f"{dt} s", run__duration=f"{steps * dt} s",
-                   run__output_interval=f"{dt} s", **IMPLICIT)
-    sim, out, _ = run_sim(cfg, tmp_path / "relax", topology=topo)
-    assert sim.model.dt > 2 * explicit_limit or lam_dt < 1  # the hard cases are beyond explicit reach
+                   hydro__rotational_friction=False, run__timestep=f"{dt!r} s", run__duration=f"{steps * dt!r} s",
+                   run__output_interval=f"{outputs_per_step * dt!r} s", numerics__implicit_scheme=scheme, **IMPLICIT)
+    sim, out, _ = run_sim(cfg, tmp_path / f"relax-{scheme}-{dt:.3g}", topology=topo)
     d = read_dump(out / "traj.lammpsdump")
-    amp = mode_amplitude(d.positions(), shape)
-    per_step = amp[1:] / amp[:-1]
-    # implicit Euler on the linear mode: a factor 1/(1 + lambda dt) per step, exactly
-    assert per_step == pytest.approx(np.full(steps, 1.0 / (1.0 + lam_dt)), rel=2e-3)
+    return sim, d.steps * sim.model.dt, mode_amplitude(d.positions(), shape)
+
+
+@pytest.mark.parametrize("scheme", ["euler", "bdf2"])
+@pytest.mark.parametrize("n,lam_dt", [(6, 0.5), (12, 4.0), (9, 30.0)])
+def test_bending_mode_decays_at_the_scheme_s_rate(tmp_path, n, lam_dt, scheme):
+    """On the linear mode (eigenvalue lambda of beam theory, a wrong step Jacobian changes it)
+    implicit Euler takes a factor 1/(1 + z) per step, z = lambda dt, exactly; BDF2 takes the
+    first step so and then follows a_n+1 = (2 a_n - a_n-1 / 2) / (3/2 + z): both damp the
+    stiff mode (z = 30, 60x past the explicit limit)."""
+    rate, _ = lowest_bending_mode(n, L_SEG, K, ZETA)
+    explicit_limit = ZETA * L_SEG**2 / (8 * K)  # the zig-zag mode's explicit-Euler bound
+    dt = lam_dt / rate
+    steps = min(8, max(2, int(3 / math.log10(1 + lam_dt))))  # stay well above the dump's precision
+    sim, _, amp = _relax_lowest_mode(tmp_path, n, dt, steps, scheme)
+    assert sim.model.dt > 2 * explicit_limit or lam_dt < 1  # the hard cases are beyond explicit reach
+    expect = [amp[0], amp[0] / (1.0 + lam_dt)]
+    while len(expect) <= steps:
+        expect.append(expect[-1] / (1.0 + lam_dt) if scheme == "euler" else
+                      (2.0 * expect[-1] - 0.5 * expect[-2]) / (1.5 + lam_dt))
+    assert amp == pytest.approx(np.array(expect), rel=2e-3, abs=2e-3 * amp[0] / (1.0 + lam_dt) ** steps)
+    if scheme == "euler":
+        assert np.all(np.abs(amp[1:]) < np.abs(amp[:-1]))
+    else:  # (past z = 1/2 its roots are complex: the mode decays as it turns over)
+        assert np.all(np.abs(amp[2:]) < np.abs(amp[1])) and abs(amp[-1]) < abs(amp[1]) / 2
+
+
+def test_bdf2_converges_to_the_beam_theory_rate_at_second_order(tmp_path):
+    """The decay rate of the lowest mode, fitted over two decay times, against beam theory's
+    eigenvalue (an independent reference): BDF2's error falls ~4x per halving of dt (second
+    order) and at lambda dt = 0.06 is within 0.2 % where Euler's is -2.8 %
+    (benchmarks/results/speed_error_bdf2.md)."""
+    n = 12
+    rate, _ = lowest_bending_mode(n, L_SEG, K, ZETA)
+    err = {}
+    for scheme, lam_dt in [("bdf2", 0.24), ("bdf2", 0.12), ("bdf2", 0.06), ("euler", 0.06)]:
+        dt = lam_dt / rate
+        steps = int(round(2.0 / lam_dt))
+        _, t, amp = _relax_lowest_mode(tmp_path, n, dt, steps, scheme)
+        # fit after the first (Euler) step's start-up
+        fit = -np.polyfit(t[2:], np.log(amp[2:]), 1)[0]
+        err[scheme, lam_dt] = fit / rate - 1
+    assert abs(err["bdf2", 0.06]) < 2e-3 and err["euler", 0.06] < -0.02, err
+    assert 2.5 < err["bdf2", 0.24] / err["bdf2", 0.12] < 6 and 2.5 < err["bdf2", 0.12] / err["bdf2", 0.06] < 6, err
+
+
+def test_bdf2_follows_a_buckling_fibre_where_euler_falls_behind(tmp_path):
+    """A 2.5 mm fibre at 170 deg to the flow, slightly bent, which the compressional quadrant
+    buckles (~16x the Euler load at 135 deg): the peak joint angle of its buckle against the
+    explicit scheme at 1e-6 s with the same springs (the converged reference). At 4.8e-4 s (G dt =
+    8e-3) BDF2 is within 1 % (measured -0.3 %) and Euler 5 % short (measured -5.4 %): the
+    buckle's growth is where the compressed bonds' negative stiffness, which the step's Jacobian
+    leaves out, acts, and BDF2 linearises the bonded forces about its extrapolated state
+    (linearised about the step's start it stays first order: measured -6.6 %)."""
+    from fibrelammps.engine import scene_model
+    from fibrelammps.scenes.single_fibre import compressed_start
+
+    n, G = 25, 16.65
+    topo = compressed_start(n, L_SEG, 170.0)
+    duration = 10.0 / G
+    base = dict(fibres__length="2.5 mm", flow__shear_rate=f"{G} 1/s", hydro__rotational_friction_fix="plugin",
+                run__duration=f"{duration!r} s", run__output_interval=f"{duration / 600!r} s")
+    k_implicit = scene_model(make_cfg("single-fibre", **base, **IMPLICIT)).bonds.k
+    matched = peak_tension(ZETA, G, L_SEG, n) / (k_implicit * L_SEG)
+    peak = {}
+    for name, over in [("explicit", dict(numerics__max_bond_strain=matched)),
+                       ("bdf2", dict(run__timestep="4.8e-4 s", numerics__implicit_scheme="bdf2", **IMPLICIT)),
+                       ("euler", dict(run__timestep="4.8e-4 s", numerics__implicit_scheme="euler", **IMPLICIT))]:
+        sim, out, summary = run_sim(make_cfg("single-fibre", **base, **over), tmp_path / name, topology=topo)
+        if name == "bdf2":  # every step but the run's first (the outputs' set-ups keep its history)
+            assert summary["implicit_solver"]["bdf2_steps"] == summary["implicit_solver"]["steps"] - 1
+        pos = read_dump(out / "traj.lammpsdump").positions()
+        b = np.diff(pos, axis=1)
+        b /= np.linalg.norm(b, axis=2, keepdims=True)
+        peak[name] = np.arccos(np.clip(np.einsum("fij,fij->fi", b[:, :-1], b[:, 1:]), -1, 1)).max()
+    assert sim.model.bonds.k == pytest.approx(k_implicit)
+    err = {k: v / peak["explicit"] - 1 for k, v in peak.items()}
+    assert peak["explicit"] > 0.05  # it buckled (from 2e-3 rad)
+    assert abs(err["bdf2"]) < 0.01 and err["euler"] < -0.04, err
 
 
 @pytest.mark.parametrize("dt", ["1e-4 s", "1e-3 s"])
