@@ -30,6 +30,10 @@ LEVERS = {
                   "precondition sgs"),
     "bdf2": ("BDF2 (the default), contact iterations on", {"numerics.implicit_scheme": "bdf2",
                                                            "numerics.contact_newton": "8"}, ""),
+    "bdf2-linear": ("BDF2, contact iterations off", {"numerics.implicit_scheme": "bdf2",
+                                                     "numerics.contact_newton": "0"}, ""),
+    "bdf2-sgs": ("BDF2, sgs preconditioner, contact iterations on",
+                 {"numerics.implicit_scheme": "bdf2", "numerics.contact_newton": "8"}, "precondition sgs"),
 }
 
 _RENDER = r'''
@@ -93,7 +97,7 @@ def time_variant(tree: Path, work: Path, dt: float, steps: int, ranks: int, over
                  state: Path) -> tuple[float, float, float]:
     """ms per step, mean CG iterations and the largest displacement of a bead relative to the flow
     in one step of the timed ones (um; what the driver's adaptive step holds below
-    numerics.step_displacement, D/3 = 6.3 um by default) of one variant."""
+    numerics.step_displacement, 2D/3 = 12.7 um by default) of one variant."""
     work.mkdir(parents=True, exist_ok=True)
     env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1"}
     # (run from the variant's folder: `python -c` puts the working directory ahead of PYTHONPATH)

@@ -108,7 +108,8 @@ def main(argv=None):
     ap.add_argument("--implicit-dt", nargs="+", default=["3e-5 s", "6e-5 s", "1.2e-4 s", "2.4e-4 s"])
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="fl-speed-"))
-    variants = [("baseline " + args.baseline, {}, "base"), ("explicit", {}, "explicit")]
+    variants = [("baseline " + args.baseline, {"numerics.integrator": "explicit"}, "base"),
+                ("explicit", {"numerics.integrator": "explicit"}, "explicit")]
     variants += [(f"implicit {dt}", {"numerics.integrator": "implicit", "run.timestep": dt}, "implicit")
                  for dt in args.implicit_dt]
     base_so = baseline_plugin(args.baseline, work)

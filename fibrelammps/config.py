@@ -116,8 +116,8 @@ SCHEMA: dict[str, Field] = {
     # numerics
     "numerics.safety": Field("float", 0.5, "time step as a fraction of the smallest stability limit", lo=0.0, hi=1.0),
     "numerics.max_bond_strain": Field("float", 0.01, "target bond strain at the estimated peak tension (sets bond stiffness)", lo=0.0, hi=0.2),
-    "numerics.max_strain_per_step": Field("float", 1.0e-3, "accuracy limit on G*dt", lo=0.0, hi=0.1),
-    "numerics.integrator": Field("choice", "explicit", "overdamped update: 'explicit' (fix brownian: the stiff bonds, joints and contacts limit the step) or 'implicit' (plugin fix fibre/implicit: one linearised implicit Euler step per time step, solved by conjugate gradients; accuracy sets the step)", choices=("explicit", "implicit")),
+    "numerics.max_strain_per_step": Field("float", "auto", "accuracy limit on G*dt (the step is numerics.safety of it), or 'auto': 1e-3 for the explicit update and the implicit Euler step, 1.6e-2 for BDF2 (a fibre buckling in shear then peaks within 0.35 % of its converged angle with either scheme: Euler at 3e-5 s, BDF2 at 4.8e-4 s at G = 16.65 1/s; benchmarks/results/speed_error_bdf2.md); the loop test's auto stays 1e-3", lo=0.0, hi=0.1, auto=True),
+    "numerics.integrator": Field("choice", "implicit", "overdamped update: 'implicit' (plugin fix fibre/implicit: one linearised implicit step per time step, numerics.implicit_scheme, solved by conjugate gradients; accuracy sets the step, not the stiff bonds, joints and contacts) or 'explicit' (fix brownian: the stiffness limits the step; on the paper cell 3.85e-6 s, ~400 h for 150 s)", choices=("explicit", "implicit")),
     "numerics.implicit_scheme": Field("choice", "bdf2", "implicit: 'bdf2' (the two-step backward differentiation formula, second order: the bonded forces linearised about the state extrapolated from the last two steps, the contacts about the step's start; the same cost per step as Euler's and fewer solver iterations; the first step of a run, after a break or after sub-steps is Euler's) or 'euler' (the linearised implicit Euler step, first order; the scheme of runs made before this key). Measured: a buckling fibre's peak angle -0.3 % at 4.8e-4 s against Euler's -5.4 %, benchmarks/results/speed_error_bdf2.md", choices=("euler", "bdf2"), legacy="euler"),
     "numerics.implicit_tolerance": Field("float", 1.0e-4, "relative residual at which the implicit step's conjugate-gradient solve stops, or sooner by numerics.solve_error (1e-4 alone: its error is ~1e-4 of the time step's own in the paper cell, benchmarks/results/solver_tolerance.md)", lo=0.0, hi=0.1),
     "numerics.solve_error": Field("quantity", "auto", "implicit: the step's solve also stops once no bead's displacement can be off by more than this, nor by more than numerics.solve_error_fraction of the step's own displacement (the bound: the residual over the drag, |r|/zeta, bounds the error's 2-norm over all beads, as zeta I + dt J >= zeta I); it stops at the first of this and numerics.implicit_tolerance. 'auto': D/(5B), at most D/10 (0.4 of the contact law's decay length; on the paper cell's plateau 1.41-1.44x faster than the relative residual 1e-4 alone, 1.2x while it breaks, with one step's error 1 % of its motion, runs/paper/solve_error); 'off': the relative residual alone", dim="mm", positive=True, auto=True, off=True),
@@ -209,20 +209,23 @@ def _parse_number(key: str, f: Field, value: Any):
             raise ConfigError(f"{key}: must not be negative, got {value!r}")
         return value
     # dimensionless float: a number, or a string like "30 %"
+    if f.auto and value == "auto":
+        return value
+    also = " or 'auto'" if f.auto else ""
     if isinstance(value, bool):
-        raise ConfigError(f"{key}: expected a number, got {value!r}")
+        raise ConfigError(f"{key}: expected a number{also}, got {value!r}")
     if isinstance(value, str):
         try:
             q = ureg(value)
         except Exception:
-            raise ConfigError(f"{key}: cannot parse {value!r}; expected a number") from None
+            raise ConfigError(f"{key}: cannot parse {value!r}; expected a number{also}") from None
         if isinstance(q, pint.Quantity):
             if not q.dimensionless:
                 raise ConfigError(f"{key}: {value!r} must be dimensionless (a number or a percentage)")
             q = q.to("").magnitude
         value = float(q)
     if not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(f"{key}: expected a number, got {value!r}")
+        raise ConfigError(f"{key}: expected a number{also}, got {value!r}")
     value = float(value)
     if f.nonnegative and value < 0:
         raise ConfigError(f"{key}: must not be negative, got {value!r}")

@@ -8,6 +8,8 @@ bonds too soft for the load, or the margin ``numerics.safety``.
 
 from __future__ import annotations
 
+from .model import strain_per_step
+
 
 class SimulationUnstable(RuntimeError):
     """The run left the stable regime; the message says what, when, why and what to change."""
@@ -40,7 +42,8 @@ def contact_cause(model, contact_dt_limit: float | None) -> str | None:
             f"half the step {model.dt:.3g} s: lower numerics.safety (now {model.timestep.safety:g}) or contact.A")
 
 
-def diagnose(symptom: str, step: int, model, cfg, contact_dt_limit: float | None = None) -> SimulationUnstable:
+def diagnose(symptom: str, step: int, model, cfg, contact_dt_limit: float | None = None,
+             substeps: int = 1) -> SimulationUnstable:
     """The exception to raise for a blow-up.
 
     Parameters
@@ -55,16 +58,25 @@ def diagnose(symptom: str, step: int, model, cfg, contact_dt_limit: float | None
         The run's config (current values for the advice).
     contact_dt_limit : float, optional
         The contact step limit measured at the last output, s.
+    substeps : int
+        Sub-steps per step the failing chunk ran in (the implicit step's adaptive step).
     """
     t = step * model.dt
     cause = timestep_cause(model) or contact_cause(model, contact_dt_limit)
     if cause is None:
-        cause = _symptom_advice(symptom, model, cfg)
+        cause = _symptom_advice(symptom, model, cfg, substeps)
     return SimulationUnstable(f"{symptom} at step {step} (t = {t:.6g} s); {cause}; outputs so far are kept")
 
 
-def _symptom_advice(symptom: str, model, cfg) -> str:
+def _symptom_advice(symptom: str, model, cfg, substeps: int = 1) -> str:
     if model.extras.get("integrator") == "implicit":
+        limit = model.timestep.explicit_limits.get("contacts")
+        if "past D/2" in symptom and limit is not None and model.dt / substeps < limit:
+            # even a step the explicit update could take lets the pair through: the force law is
+            # too weak for the load, not the step too long
+            return (f"at {model.dt / substeps:.3g} s per sub-step, below the contact law's own explicit limit "
+                    f"{limit:.3g} s, the pair still went through: the contact force cannot hold the load and "
+                    f"fibres pass through each other; raise contact.A (now {cfg.raw['contact.A']})")
         # a bond past its bound or a ghost's partner lost: the step moved the beads farther
         # than its linearisation of the contact forces holds (e.g. a large contact.A)
         return (f"the implicit step at {model.dt:.3g} s moved beads farther than its linearisation of the "
@@ -82,7 +94,7 @@ def _symptom_advice(symptom: str, model, cfg) -> str:
                 f"unstable: lower numerics.safety (now {model.timestep.safety:g}) or numerics.max_bond_strain")
     if model.extras.get("integrator") == "implicit":
         return (f"the implicit step went unstable at {model.dt:.3g} s (its linearisation failed over one step): "
-                f"lower run.timestep or numerics.max_strain_per_step (now {cfg.values['numerics.max_strain_per_step']:g})")
+                f"lower run.timestep or numerics.max_strain_per_step (now {strain_per_step(cfg.values):g})")
     return (f"the explicit update went unstable at the derived step {model.dt:.3g} s (smallest stability limit "
             f"{model.timestep.stability_limit:.3g} s, '{model.timestep.limiting}'): lower numerics.safety "
             f"(now {model.timestep.safety:g}) or numerics.max_bond_strain")

@@ -66,7 +66,11 @@ class Simulation:
     topology : Topology, optional
         Use these bead chains instead of building the scene's (custom geometries).
     extra_commands : list of str, optional
-        LAMMPS commands added after the model's fixes (loads, clamps, probes).
+        LAMMPS commands added after the model's fixes (loads, probes).
+    clamp : list of int or "all", optional
+        Bead IDs held out of the overdamped update (either integrator): they move with the flow
+        only (stand still without shear). Use it, not ``fix setforce 0``: the implicit step's
+        solve couples a bead to its neighbours, so a zeroed force does not hold it.
     operations : list of Operation, optional
         Operations added to the scene's (called at their intervals; saved in checkpoints).
     resume : bool
@@ -74,13 +78,16 @@ class Simulation:
     """
 
     def __init__(self, cfg: Config, run_dir: Path | str | None = None, progress: bool = True, lammps_args=None,
-                 topology=None, extra_commands=None, operations=(), resume: bool = False):
+                 topology=None, extra_commands=None, operations=(), resume: bool = False, clamp=None):
         self.cfg = cfg
         self.scene = SCENES[cfg.values["scene"]]
         self.model: Model = scene_model(cfg)
         self.rundir = RunDir(Path(run_dir) if run_dir else default_run_dir(cfg))
         self.lammps_args = list(lammps_args or [])
         self.extra_commands = list(extra_commands or [])
+        if clamp is not None and not (clamp == "all" or (len(clamp) > 0 and all(int(i) > 0 for i in clamp))):
+            raise ValueError(f"clamp: bead IDs (positive integers) or 'all', got {clamp!r}")
+        self.clamp = "union all" if clamp == "all" else ("id " + " ".join(str(int(i)) for i in clamp) if clamp else None)
         self.resume = resume
         if self.rundir.size > 1 and self.rotfric_kind == "python":
             raise ConfigError(
@@ -193,6 +200,10 @@ class Simulation:
             "mobile_group": "all",  # the beads the overdamped update moves (a scene may move some itself)
         }
         ctx.update(self.scene.context(self.cfg, m))
+        if self.clamp:
+            if ctx["mobile_group"] != "all":
+                raise ValueError(f"clamp: the {self.cfg.values['scene']} scene moves some beads itself; it takes no clamp")
+            ctx["clamp"], ctx["mobile_group"] = self.clamp, "mobile"
         if self.settle is not None:
             ctx["settle"] = {"steps": self.settle["steps"], "dt": f"{self.settle['dt_s']:.12g}"}
         return ctx
@@ -420,7 +431,7 @@ class Simulation:
                     what = (f"a bond stretched to {stretched:.4g} mm, past l_max" if stretched > 0.0 else
                             f"a step carried a contact pair {overlap:.2f} D into its partner (past D/2)")
                     raise diagnose(f"{what}, in {step.substeps} sub-steps per step", stop, self.model, self.cfg,
-                                   self.contact_dt_limit())
+                                   self.contact_dt_limit(), substeps=step.substeps)
             elif snap is None or not step.retry(d):
                 return d
             self._restore_chunk_start(snap, ph)

@@ -168,7 +168,7 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
     if k_strain > 0:
         limits["bonds"] = zeta / (2.0 * k_strain)
     if G > 0:
-        limits["accuracy: G*dt"] = v["numerics.max_strain_per_step"] / G
+        limits["accuracy: G*dt"] = strain_per_step(v) / G
     limits.update(extra_limits or {})
     user_dt = None if v["run.timestep"] == "auto" else to_model(v["run.timestep"])
     interval = to_model(v["run.output_interval"])
@@ -254,6 +254,24 @@ def _break_substeps(value, integrator: str, dt: float, bending: Bending, zeta: f
         return 1
     alpha = breakage.segment_length / breakage.smallest_radius
     return max(1, int(math.ceil(dt / bending.settle_timestep(zeta, alpha, D) - 1e-9)))
+
+
+#: numerics.max_strain_per_step = 'auto' per scheme: the G*dt limit at which a fibre buckling in
+#: the compressional quadrant of shear peaks within 0.35 % of its converged angle (with the
+#: default safety 0.5: Euler at 3e-5 s, -0.34 %; BDF2 at 4.8e-4 s, -0.31 %; at G = 16.65 1/s,
+#: benchmarks/results/speed_error_bdf2.md). The explicit update shares Euler's.
+AUTO_STRAIN_PER_STEP = {"explicit": 1.0e-3, "euler": 1.0e-3, "bdf2": 1.6e-2}
+
+
+def strain_per_step(v: dict, scheme_aware: bool = True) -> float:
+    """numerics.max_strain_per_step resolved: 'auto' gives the scheme's bound
+    (:data:`AUTO_STRAIN_PER_STEP`); ``scheme_aware=False`` gives the first-order schemes' bound
+    whatever the scheme (for limits that BDF2's error was not measured on)."""
+    value = v["numerics.max_strain_per_step"]
+    if value != "auto":
+        return value
+    scheme = v["numerics.implicit_scheme"] if v["numerics.integrator"] == "implicit" else "explicit"
+    return AUTO_STRAIN_PER_STEP[scheme if scheme_aware else "euler"]
 
 
 def _step_displacement(value, integrator: str, D: float) -> float | None:

@@ -22,8 +22,21 @@ BASE_BYTES = 120e6
 #: serial speed measured here, segment-steps per wall second (couette 3.1e5-3.5e5, shear-cell 5e5,
 #: paper cell 4.7e5): the lower end, so that the estimate errs long
 SEGMENT_STEPS_PER_S = 3.0e5
+#: the implicit step, serial: a linear solve per step, plus a fixed cost per step (the driver's
+#: chunks, checks and outputs): wall = steps x (overhead + beads / rate). Measured here: the
+#: 60-fibre default cell 2.5 s for 210 steps of 360 beads; the paper cell (25000 beads) ~3500 s
+#: for 20850 steps serial (1578-5224 s on 2 ranks, runs/paper/wall_times.csv)
+IMPLICIT_SEGMENT_STEPS_PER_S = 1.5e5
+IMPLICIT_STEP_OVERHEAD_S = 0.01
 #: bytes per bead per dump frame (id mol type xu yu zu i_frag, %.10g)
 DUMP_BYTES_PER_BEAD = 75
+
+
+def step_wall_s(model, beads: int) -> float:
+    """The serial wall time per step that the estimate assumes for this model's integrator, s."""
+    if model.extras.get("integrator") == "implicit":
+        return IMPLICIT_STEP_OVERHEAD_S + beads / IMPLICIT_SEGMENT_STEPS_PER_S
+    return beads / SEGMENT_STEPS_PER_S
 
 
 def bead_count(cfg, model) -> int:
@@ -56,7 +69,7 @@ def estimate(cfg, model) -> dict:
     frames = model.n_steps // model.output_every + 1
     return {"beads": beads, "memory_bytes": BASE_BYTES + BYTES_PER_BEAD * beads,
             "dump_bytes": DUMP_BYTES_PER_BEAD * beads * frames, "frames": frames,
-            "wall_s": beads * model.n_steps / SEGMENT_STEPS_PER_S}
+            "wall_s": model.n_steps * step_wall_s(model, beads)}
 
 
 def _duration(s: float) -> str:
@@ -98,7 +111,7 @@ def check_resources(cfg, model, run_dir: Path | None = None, memory: float | Non
         limit_s = float(limit.to("s").magnitude)
         if est["wall_s"] > limit_s:
             raise ConfigError(
-                f"run.wall_time_limit: the run needs about {_duration(est['wall_s'])} of wall time ({est['beads']} beads x "
-                f"{model.n_steps} steps at {SEGMENT_STEPS_PER_S:.2g} segment-steps/s), above the limit "
+                f"run.wall_time_limit: the run needs about {_duration(est['wall_s'])} of wall time ({model.n_steps} steps "
+                f"of {est['beads']} beads at {1e3 * step_wall_s(model, est['beads']):.3g} ms each, serial), above the limit "
                 f"{_duration(limit_s)}; shorten run.duration, use fewer fibres, or raise run.wall_time_limit")
     return est

@@ -44,6 +44,10 @@ class BreakageCheck(Operation):
 
         if ctx.t < self.start_time - 1e-12:
             return
+        # the outputs of a step show it before its check (the writers come first): the last
+        # step's check would cut joints that no output shows
+        if ctx.step >= ctx.sim.model.n_steps:
+            return
         sim = ctx.sim
         system = sim.system
         if len(system.bonds) == 0:

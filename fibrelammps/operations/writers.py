@@ -46,7 +46,10 @@ class LengthsWriter(_FileOperation):
     """lengths.csv: number and number-/weight-average length of the fragments at every output."""
 
     name = "lengths"
-    order = 40
+    # the tables of an output describe the state its dump frame shows, which LAMMPS wrote at the
+    # step's end: before the step's breakage check (20); a joint cut at an output step counts
+    # from the next output
+    order = 17
 
     def __init__(self, every: int):
         self.every = every
@@ -70,7 +73,7 @@ class OrientationWriter(_FileOperation):
     """
 
     name = "orientation"
-    order = 41
+    order = 18  # (before the breakage check: see LengthsWriter)
 
     _PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
 
@@ -132,7 +135,7 @@ class ContactCensus(_FileOperation):
     when contacts do not hold or the step exceeds twice the limit the forces carried set."""
 
     name = "contacts"
-    order = 45
+    order = 19  # (before the breakage check: see LengthsWriter)
 
     def __init__(self, every: int, params: dict, dt: float):
         self.every = every

@@ -44,6 +44,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import ConfigError
+from ..model import strain_per_step
 from ..units import to_model
 from .base import Scene, Topology
 
@@ -148,7 +149,8 @@ class LoopTest(Scene):
         b = model.breakage
         weakest = b.smallest_radius
         rate = to_model(cfg.values["loop.pull_speed"]) / 4.0
-        return {"accuracy: loop radius per step": cfg.values["numerics.max_strain_per_step"] * weakest / rate}
+        # (BDF2's error is not measured on the loop: its 'auto' is Euler's)
+        return {"accuracy: loop radius per step": strain_per_step(cfg.values, scheme_aware=False) * weakest / rate}
 
     def context(self, cfg, model) -> dict:
         n, count = model.n_segments, cfg.values["fibres.count"]

@@ -12,8 +12,12 @@ from fibrelammps.diagnosis import SimulationUnstable
 from fibrelammps.engine import Simulation, scene_model
 from fibrelammps.operations import Operation
 
-SINGLE = dict(fibres__length="1 mm", run__duration="0.2 s", run__output_interval="0.01 s")
-CELL = dict(fibres__count=40, fibres__length="0.5 mm", run__duration="0.004 s", run__output_interval="0.001 s")
+# the explicit update's diagnoses (its stability limits, its contact bound, its margin): the
+# implicit step's own blow-ups are tests/validation/test_hard_cases.py (and the last test here)
+EXPLICIT = dict(numerics__integrator="explicit")
+SINGLE = dict(fibres__length="1 mm", run__duration="0.2 s", run__output_interval="0.01 s", **EXPLICIT)
+CELL = dict(fibres__count=40, fibres__length="0.5 mm", run__duration="0.004 s", run__output_interval="0.001 s",
+            **EXPLICIT)
 
 
 class Sabotage(Operation):
@@ -99,6 +103,19 @@ def test_broken_states_are_named_with_the_step(tmp_path, action, symptom):
     _, msg = _stop(tmp_path, cfg, operations=[Sabotage(2 * every, action)])
     assert symptom in msg and f"at step {2 * every} " in msg
     assert "numerics.safety" in msg  # the derived step: advice on its margin
+
+
+@pytest.mark.parametrize("action,symptom", [(_poison, "positions of 1 beads became non-finite"),
+                                            (_fling, "beads ran away"),
+                                            (_lose, "1 atoms were lost")])
+def test_broken_states_of_the_implicit_step_are_named_with_its_advice(tmp_path, action, symptom):
+    """The same sabotage under the implicit step (the default integrator): the symptom and step,
+    and the implicit step's advice (its own step, not the explicit margin)."""
+    cfg = make_cfg("single-fibre", **{**SINGLE, "numerics__integrator": "implicit"})
+    every = scene_model(cfg).output_every
+    _, msg = _stop(tmp_path, cfg, operations=[Sabotage(2 * every, action)])
+    assert symptom in msg and f"at step {2 * every} " in msg
+    assert "lower run.timestep" in msg and "numerics.safety" not in msg
 
 
 def test_contact_forces_above_the_step_are_named_when_the_step_is_the_users_choice_or_derived():

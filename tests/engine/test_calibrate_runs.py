@@ -16,6 +16,9 @@ from fibrelammps.cli import main
 CELL = {
     "fibres.count": 40, "fibres.length": "0.3 mm", "contact.A": "100 mN", "numerics.safety": 0.25,
     "breakage.model": "critical", "run.duration": "0.005 s", "run.output_interval": "0.001 s",
+    # (the chain is what is tested: on the explicit update, whose many checks per output make the
+    # packing's breaks a smooth function of R_c here)
+    "numerics.integrator": "explicit",
 }
 TRUE_RC = 450.0
 

@@ -29,8 +29,11 @@ def _cli_run(tmp_path, name, ranks, args, timeout=600):
 
 
 def _run(tmp_path, name, ranks, extra=()):
+    # the explicit update, which two ranks reproduce to round-off (the implicit step's parity, to
+    # its solve's tolerance, is tested below)
     return _cli_run(tmp_path, name, ranks, ["shear-cell", "--set", "run.duration=0.1 s",
-                                            "--set", "hydro.rotational_friction_fix=plugin", *extra])
+                                            "--set", "hydro.rotational_friction_fix=plugin",
+                                            "--set", "numerics.integrator=explicit", *extra])
 
 
 def test_two_ranks_reproduce_the_serial_run(tmp_path):
@@ -56,7 +59,8 @@ def test_python_rotational_friction_refuses_mpi_with_a_clear_error(tmp_path):
 def test_couette_with_breakage_breaks_the_same_joints_on_two_ranks(tmp_path):
     """Contacts, plugin rotational friction and the breakage callback under MPI."""
     args = ["couette", "--set", "run.duration=0.03 s", "--set", "run.output_interval=0.01 s",
-            "--set", "breakage.model=critical", "--set", "breakage.critical_radius=300 um"]
+            "--set", "breakage.model=critical", "--set", "breakage.critical_radius=300 um",
+            "--set", "numerics.integrator=explicit"]  # (the implicit step's: the two tests below)
     s_dir, m_dir = _cli_run(tmp_path, "s", 1, args), _cli_run(tmp_path, "m", 2, args)
     serial, mpi = ((d / "breaks.csv").read_text().splitlines() for d in (s_dir, m_dir))
     assert len(serial) > 2  # the packed cell has joints past 300 um at once
@@ -212,7 +216,8 @@ def test_a_warning_is_said_once_on_two_ranks(tmp_path):
     cmd = [str(MPIRUN if MPIRUN.exists() else shutil.which("mpirun")), "-np", "2", sys.executable, "-m",
            "fibrelammps.cli", "run", "couette", "--quiet", "--out", str(tmp_path / "run"),
            "--set", "run.duration=0.002 s", "--set", "run.output_interval=0.001 s",
-           "--set", "numerics.integrator=implicit", "--set", "run.timestep=2e-4 s"]
+           "--set", "numerics.integrator=implicit", "--set", "numerics.implicit_scheme=euler",
+           "--set", "run.timestep=2e-4 s"]
     r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300,
                        env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert r.returncode == 0, r.stderr[-3000:]

@@ -30,7 +30,9 @@ MPIRUN = Path(sys.executable).with_name("mpirun")
 CELL = ["couette", "--quiet", "--set", "fibres.count=40", "--set", "fibres.length=0.5 mm",
         "--set", "run.duration=0.008 s", "--set", "run.output_interval=0.001 s",
         "--set", "breakage.model=probabilistic", "--set", "breakage.sampling=per_check",
-        "--set", "breakage.max_radius=600 um", "--set", "run.checkpoint_interval=300"]
+        "--set", "breakage.max_radius=600 um", "--set", "run.checkpoint_interval=300",
+        # the explicit update (the implicit step's resume tests below set theirs; a later --set wins)
+        "--set", "numerics.integrator=explicit"]
 OUTPUTS = ("lengths.csv", "orientation.csv", "breaks.csv", "contacts.csv", "traj.lammpsdump")
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
 
@@ -247,7 +249,7 @@ def test_same_config_and_seed_give_identical_files(tmp_path):
 
 # ------------------------------------------------------------------ signals
 SHEAR = ["shear-cell", "--quiet", "--set", "run.duration=0.6 s", "--set", "run.output_interval=0.05 s",
-         "--set", "run.checkpoint_interval=off"]
+         "--set", "run.checkpoint_interval=off", "--set", "numerics.integrator=explicit"]  # (long enough to signal)
 
 
 @pytest.mark.parametrize("sig,status", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
@@ -372,7 +374,7 @@ class CountFragments(Operation):
 def test_an_added_operation_runs_and_is_checkpointed_without_loop_changes(tmp_path):
     cfg = make_cfg("couette", fibres__count=40, fibres__length="0.5 mm", run__duration="0.004 s",
                    run__output_interval="0.001 s", breakage__model="critical", breakage__critical_radius="250 um",
-                   run__checkpoint_interval=300)
+                   run__checkpoint_interval=300, numerics__integrator="explicit")  # (steps to stop at 2100)
     every = scene_model(cfg).breakage_every
     warnings.simplefilter("ignore")
     ref = CountFragments(every)

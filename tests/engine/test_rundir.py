@@ -85,7 +85,7 @@ def test_rendered_input_runs_standalone_with_lmp(shear_run, tmp_path):
 
 def test_large_user_timestep_warns_and_an_unstable_run_stops_with_advice(tmp_path):
     cfg = make_cfg("single-fibre", fibres__length="1 mm", run__timestep="4e-4 s", run__duration="0.2 s",
-                   run__output_interval="0.004 s")
+                   run__output_interval="0.004 s", numerics__integrator="explicit")  # (its stability limits)
     with pytest.warns(UserWarning, match="exceeds the stability limit"):
         with pytest.raises(SimulationUnstable, match="run.timestep = 0.0004 s exceeds the 'bonds' stability limit"):
             run_sim(cfg, tmp_path / "bad")

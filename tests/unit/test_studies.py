@@ -128,8 +128,9 @@ def test_run_and_report_through_the_sweep_on_a_shrunken_cell(tmp_path):
             n_breaks += len(rep["breaks"])
             fine = ln_by_breaks(rep)
             assert fine["n_fibres"].iloc[-1] == rep["lengths"]["n_fibres"].iloc[-1] == 40 + len(rep["breaks"])
+            # (an output shows its step before the step's check: the breaks before it)
             for t, ln in zip(rep["lengths"].time_s, rep["lengths"].Ln_mm):
-                assert at(fine, t, "Ln_mm") == pytest.approx(ln, rel=1e-8)
+                assert at(fine, max(t - 1e-8, 0.0), "Ln_mm") == pytest.approx(ln, rel=1e-8)
     assert n_breaks > 0
     # orientation written by each run; a trace-1 tensor
     state = pd.read_csv(tmp_path / "out" / "fig07_08_grid" / "state.csv")

@@ -26,9 +26,9 @@ def _cantilever(tmp_path, n, load, style, dt="5e-6 s", duration="3 s"):
     cfg = make_cfg("single-fibre", fibres__length=f"{0.1 * n:.1f} mm", flow__shear_rate="0 1/s",
                    hydro__rotational_friction=False, bending__style=style, run__duration=duration,
                    run__output_interval="0.25 s", run__timestep=dt)
-    extra = ["group clamp id 1 2", "fix clamp clamp setforce 0.0 0.0 0.0",
-             f"group tip id {n}", f"fix load tip addforce 0.0 {load:.12g} 0.0"]
-    sim, out, _ = run_sim(cfg, tmp_path / f"cant-{style}-{load:g}", topology=topo, extra_commands=extra)
+    extra = [f"group tip id {n}", f"fix load tip addforce 0.0 {load:.12g} 0.0"]
+    sim, out, _ = run_sim(cfg, tmp_path / f"cant-{style}-{load:g}", topology=topo, extra_commands=extra,
+                          clamp=[1, 2])
     pos = read_dump(out / "traj.lammpsdump").positions()
     assert np.max(np.abs(pos[-1] - pos[-2])) < 1e-6 * L_SEG, "cantilever not at equilibrium"
     return pos[-1] - pos[-1][0]
@@ -134,7 +134,11 @@ def test_a_released_joint_moves_and_straightens_as_the_settle_plan_assumes(tmp_p
     topo = Topology.from_chains([x0], np.array([1.2, 1.2, 1.2]), 1e-7)
     cfg = make_cfg("single-fibre", fibres__length="0.3 mm", flow__shear_rate="0 1/s",
                    hydro__rotational_friction=False, run__duration=f"{tau / 10} s",
-                   run__output_interval=f"{tau / 100} s", run__timestep=f"{tau / 20000} s")
+                   run__output_interval=f"{tau / 100} s", run__timestep=f"{tau / 20000} s",
+                   # the explicit update: at its short step its bonds are as stiff as it allows
+                   # (k = zeta/(4 dt)), near the rigid rods of the reference; the implicit step's
+                   # springs (100 K/l^2 here) relax on ~tau/100, within the frames the rates come from
+                   numerics__integrator="explicit")
     sim, out, _ = run_sim(cfg, tmp_path / "kink", topology=topo)
     d = read_dump(out / "traj.lammpsdump")
     t = d.steps * sim.model.dt

@@ -75,7 +75,7 @@ def test_a_held_kink_breaks_in_a_run_exactly_past_its_radius(tmp_path, alpha):
                        breakage__model="critical", breakage__critical_radius=f"{1e3 * factor * L_SEG / alpha!r} um",
                        run__timestep="1e-5 s", run__duration="0.002 s", run__output_interval="0.001 s")
         _, out, summary = run_sim(cfg, tmp_path / f"k{factor}", topology=topo,
-                                  extra_commands=["fix hold all setforce 0.0 0.0 0.0"])
+                                  clamp="all")
         breaks = pd.read_csv(out / "breaks.csv")
         assert len(breaks) == expected
         if expected:
@@ -138,9 +138,7 @@ def _three_point(tmp_path, n_fibres, load_rate, model, extra_cfg=None, name="tp"
              f"variable pmid atom {load_rate}*time*(i_seg==3)",
              f"variable pend atom -0.5*{load_rate}*time*(i_seg>0)*(i_seg<3)",
              "fix loadm mids addforce 0.0 v_pmid 0.0", "fix loade ends addforce 0.0 v_pend 0.0"]
-    if frozen:
-        extra.append("fix hold all setforce 0.0 0.0 0.0")
-    return run_sim(cfg, tmp_path / name, topology=topo, extra_commands=extra)
+    return run_sim(cfg, tmp_path / name, topology=topo, extra_commands=extra, clamp="all" if frozen else None)
 
 
 EI_1GPA = 1e9 * math.pi * 0.019**4 / 64  # g-mm-s: uN mm^2
@@ -273,7 +271,7 @@ def _frozen_kinks(tmp_path, name, output, n=300, radius=0.25, sampling="per_chec
                    breakage__m=m, run__timestep="1e-4 s", run__duration="1.0 s", run__output_interval=output,
                    run__seed=seed)
     sim, out, _ = run_sim(cfg, tmp_path / name, topology=Topology.from_chains(chains, box, 1e-7),
-                          extra_commands=["fix hold all setforce 0.0 0.0 0.0"])
+                          clamp="all")
     p = float(broken_fraction(radius, Rmin, Rmax, m))
     return pd.read_csv(out / "breaks.csv"), sim.model.breakage_every * sim.model.dt, p
 

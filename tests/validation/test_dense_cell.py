@@ -45,8 +45,23 @@ def test_contacts_hold_at_the_smallest_paper_A(tmp_path, study):
         assert summary["n_breaks"] > 0
 
 
-def test_a_too_weak_A_trips_the_warning(tmp_path):
+def test_a_too_weak_A_stops_the_implicit_run_and_names_contact_A(tmp_path):
+    """The default (implicit) step runs a chunk in which a pair went past D/2 again in more
+    sub-steps; when even sub-steps below the contact law's explicit limit let it through, the force
+    is too weak for the load: the run stops and says to raise contact.A, its outputs kept."""
+    from fibrelammps.diagnosis import SimulationUnstable
+
     cfg = make_cfg("couette", contact__A="250 uN", run__duration="0.05 s", breakage__model="none", **CELL)
+    with pytest.raises(SimulationUnstable, match=r"cannot hold the load.*raise contact\.A \(now 250 uN\)"):
+        run_sim(cfg, tmp_path / "leak")
+    kept = tmp_path / "leak.unstable"
+    assert (kept / "contacts.csv").exists() and len(pd.read_csv(kept / "contacts.csv")) >= 1
+
+
+def test_a_too_weak_A_trips_the_warning(tmp_path):
+    """The explicit update runs on and warns at the output that sees pairs below D/2."""
+    cfg = make_cfg("couette", contact__A="250 uN", run__duration="0.05 s", breakage__model="none", **CELL,
+                   numerics__integrator="explicit")
     with pytest.warns(UserWarning, match=r"contacts do not hold.*raise contact\.A \(now 250 uN\)"):
         sim, out, summary = run_sim(cfg, tmp_path / "leak")
     c = pd.read_csv(out / "contacts.csv")
@@ -93,7 +108,7 @@ def test_no_settling_for_explicit_steps_or_a_resumed_run(tmp_path):
     a checkpoint starts from its settled state and does not settle again."""
     from fibrelammps.engine import Simulation
 
-    explicit = Simulation(make_cfg("couette", **CELL), run_dir=tmp_path / "e", progress=False)
+    explicit = Simulation(make_cfg("couette", **CELL, numerics__integrator="explicit"), run_dir=tmp_path / "e", progress=False)
     assert explicit.settle is None and "# settle" not in explicit.render_input()
     sim = Simulation(make_cfg("couette", **PACKED), run_dir=tmp_path / "i", progress=False)
     assert sim.settle["steps"] > 0 and "# settle: begin" in sim.render_input()

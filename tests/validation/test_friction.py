@@ -34,7 +34,7 @@ def _crossing(tmp_path, name, drive, stabilised=True, steps=600):
     cfg = make_cfg("couette", fibres__length="0.5 mm", flow__shear_rate="0 1/s", hydro__rotational_friction=False,
                    contact__A=f"{A} uN", contact__friction=MU, run__duration=f"{steps * dt!r} s",
                    run__output_interval=f"{steps * dt!r} s", run__timestep=f"{dt!r} s")
-    extra = ["group lower id 1:2", "group upper id 3:6", "fix hold lower setforce 0.0 0.0 0.0",
+    extra = ["group upper id 3:6",
              # the load on the two beads of the contact segment (no bending: |F_N| = LOAD throughout)
              "group upmid id 4 5", f"fix press upmid addforce 0.0 {-LOAD / 2!r} 0.0",
              f"fix pull upper addforce {drive / 4!r} 0.0 0.0",
@@ -43,7 +43,7 @@ def _crossing(tmp_path, name, drive, stabilised=True, steps=600):
     if not stabilised:  # the same contact without the per-contact regularisation (the old template)
         extra += [f"pair_style fibre/contact {A!r} 2.0 {D!r} {MU!r} {D * (1 + math.log(1 / 2.5e-3) / 4)!r} 0.11 ext {0.5 - D / (2 * L_SEG)!r} shift yes",
                   "pair_coeff * *"]
-    sim, out, _ = run_sim(cfg, tmp_path / name, topology=topo, extra_commands=extra)
+    sim, out, _ = run_sim(cfg, tmp_path / name, topology=topo, extra_commands=extra, clamp=[1, 2])
     v = np.loadtxt(out / "vx.txt", comments="#")
     return dt, sim.model.drag.zeta, v
 

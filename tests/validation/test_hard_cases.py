@@ -50,7 +50,7 @@ def test_every_joint_at_the_packing_limit_relaxes_in_shear(tmp_path, dt, strain)
     topo = Topology.from_chains([x0], np.array([2.0, 1.2, 1.2]), 1e-7)
     base = dict(fibres__length=f"{0.1 * n:.1f} mm", run__duration="0.01 s", run__output_interval="0.001 s")
     runs = {}
-    for name, over in [("explicit", {}), ("implicit", dict(run__timestep=dt, **IMPLICIT))]:
+    for name, over in [("explicit", dict(numerics__integrator="explicit")), ("implicit", dict(run__timestep=dt, **IMPLICIT))]:
         cfg = make_cfg("single-fibre", **base, **over)
         sim, out, summary = run_sim(cfg, tmp_path / name, topology=topo)
         assert summary["status"] == "complete" and summary["max_bond_strain"] < (strain if over else 0.02)

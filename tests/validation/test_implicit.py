@@ -110,7 +110,7 @@ def test_bdf2_follows_a_buckling_fibre_where_euler_falls_behind(tmp_path):
     k_implicit = scene_model(make_cfg("single-fibre", **base, **IMPLICIT)).bonds.k
     matched = peak_tension(ZETA, G, L_SEG, n) / (k_implicit * L_SEG)
     peak = {}
-    for name, over in [("explicit", dict(numerics__max_bond_strain=matched)),
+    for name, over in [("explicit", dict(numerics__max_bond_strain=matched, numerics__integrator="explicit")),
                        ("bdf2", dict(run__timestep="4.8e-4 s", numerics__implicit_scheme="bdf2", **IMPLICIT)),
                        ("euler", dict(run__timestep="4.8e-4 s", numerics__implicit_scheme="euler", **IMPLICIT))]:
         sim, out, summary = run_sim(make_cfg("single-fibre", **base, **over), tmp_path / name, topology=topo)
