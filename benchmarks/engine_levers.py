@@ -35,16 +35,26 @@ LEVERS = {
     "bdf2-sgs": ("BDF2, sgs preconditioner, contact iterations on",
                  {"numerics.implicit_scheme": "bdf2", "numerics.contact_newton": "8"}, "precondition sgs"),
 }
+BDF2 = {"numerics.implicit_scheme": "bdf2", "numerics.contact_newton": "8"}
+# levers outside the config: LAMMPS commands before the data file is read, and the plugins' build
+# (name -> (label, commands, environment))
+OUTSIDE = {
+    "bdf2-ygrid": ("BDF2, ranks split along the gradient (processors 1 * 1)", "processors 1 * 1", {}),
+    "bdf2-zgrid": ("BDF2, ranks split along the vorticity (processors 1 1 *)", "processors 1 1 *", {}),
+    "bdf2-native": ("BDF2, plugins built with -march=native", "", {"FIBRELAMMPS_PLUGIN_FLAGS": "-march=native"}),
+}
+for _name, (_label, _pre, _env) in OUTSIDE.items():
+    LEVERS[_name] = (_label, BDF2, "")
 
 _RENDER = r'''
 import re, sys
 from pathlib import Path
-root, work, dt, steps, over, fix_extra, state = sys.argv[1], Path(sys.argv[2]), sys.argv[3], int(sys.argv[4]), sys.argv[5], sys.argv[6], sys.argv[7]
+root, work, dt, steps, over, fix_extra, state, pre = sys.argv[1], Path(sys.argv[2]), sys.argv[3], int(sys.argv[4]), sys.argv[5], sys.argv[6], sys.argv[7], sys.argv[8]
 sys.path.insert(0, root + "/benchmarks")
 import engine_speed as es
 overrides = dict(kv.split("=", 1) for kv in over.split(";") if kv)
 text, _, _ = es.render({"numerics.integrator": "implicit", "run.timestep": dt + " s", **overrides}, work, "gen")
-text = text.replace("read_data       topology.data", "read_data       " + state)
+text = text.replace("read_data       topology.data", (pre + "\n" if pre else "") + "read_data       " + state)
 text = re.sub(r"^dump.*$", "", text, flags=re.M)
 if fix_extra:
     text = text.replace(" reneighbor shear", " " + fix_extra + " reneighbor shear")
@@ -94,15 +104,15 @@ def state_from_checkpoint(run_dir: Path, work: Path) -> Path:
 
 
 def time_variant(tree: Path, work: Path, dt: float, steps: int, ranks: int, over: dict, fix_extra: str,
-                 state: Path) -> tuple[float, float, float]:
+                 state: Path, pre: str = "", extra_env: dict | None = None) -> tuple[float, float, float]:
     """ms per step, mean CG iterations and the largest displacement of a bead relative to the flow
     in one step of the timed ones (um; what the driver's adaptive step holds below
     numerics.step_displacement, 2D/3 = 12.7 um by default) of one variant."""
     work.mkdir(parents=True, exist_ok=True)
-    env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1"}
+    env = {**os.environ, "PYTHONPATH": str(tree), "OMP_NUM_THREADS": "1", **(extra_env or {})}
     # (run from the variant's folder: `python -c` puts the working directory ahead of PYTHONPATH)
     subprocess.run([sys.executable, "-c", _RENDER, str(tree), str(work), f"{dt}", str(steps),
-                    ";".join(f"{k}={v}" for k, v in over.items()), fix_extra, str(state)], env=env, check=True,
+                    ";".join(f"{k}={v}" for k, v in over.items()), fix_extra, str(state), pre], env=env, check=True,
                    cwd=work)
     cmd = [str(Path(sys.executable).with_name("lmp")), "-in", "in.m", "-log", "log.m", "-screen", "none"]
     if ranks > 1:
@@ -124,6 +134,9 @@ def main(argv=None):
     ap.add_argument("--dt", type=float, nargs="+", default=[2.4e-4, 4.8e-4])
     ap.add_argument("--ranks", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="run every variant this many times, interleaved (the table gives the fastest and the "
+                         "spread: this machine's wall times vary by ~15 %% from run to run)")
     args = ap.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix="fl-levers-"))
     state = args.state.resolve() if args.state else state_from_checkpoint(args.checkpoint, work / "state")
@@ -131,38 +144,59 @@ def main(argv=None):
     # the reference of the last column: the earlier engine, or the first lever at the first dt
     ref = f"engine of {args.compare}" if old else f"{LEVERS[args.levers[0]][0]} at {args.dt[0]:g} s"
     try:
+        # every variant once per round, the rounds one after the other (a slow spell of the machine
+        # then falls on every variant alike); each variant's fastest round is its figure
+        variants = []
+        for ranks in args.ranks:
+            for dt in args.dt:
+                if old:
+                    variants.append((ranks, dt, None))
+                variants += [(ranks, dt, name) for name in args.levers]
+        times: dict = {v: [] for v in variants}
+        for _ in range(args.repeat):
+            for ranks, dt, name in variants:
+                if name is None:
+                    r = time_variant(old, work / f"old-{ranks}-{dt:g}", dt, args.steps, ranks, {}, "", state)
+                else:
+                    label, over, extra = LEVERS[name]
+                    _, pre, env = OUTSIDE.get(name, ("", "", {}))
+                    r = time_variant(ROOT, work / f"new-{ranks}-{dt:g}-{name}", dt, args.steps, ranks, over, extra,
+                                     state, pre, env)
+                times[(ranks, dt, name)].append(r)
         rows = []
         for ranks in args.ranks:
             ms0 = None
             for dt in args.dt:
-                if old:
-                    ms0, it0, d0 = time_variant(old, work / f"old-{ranks}-{dt:g}", dt, args.steps, ranks, {}, "", state)
-                    rows.append((ranks, dt, f"engine of {args.compare}", ms0, it0, d0, 1.0))
-                for name in args.levers:
-                    label, over, extra = LEVERS[name]
-                    ms, it, disp = time_variant(ROOT, work / f"new-{ranks}-{dt:g}-{name}", dt, args.steps, ranks, over,
-                                                extra, state)
-                    if ms0 is None:
+                for name in ([None] if old else []) + list(args.levers):
+                    rs = times[(ranks, dt, name)]
+                    ms = min(r[0] for r in rs)
+                    spread = max(r[0] for r in rs) - ms
+                    it, disp = rs[0][1], rs[0][2]
+                    label = f"engine of {args.compare}" if name is None else LEVERS[name][0]
+                    if name is None or ms0 is None:
                         ms0, dt0 = ms, dt
                     # per simulated second when comparing within this checkout (dt varies)
                     up = ms0 / ms if old else (ms0 / dt0) / (ms / dt)
-                    rows.append((ranks, dt, label, ms, it, disp, up))
+                    rows.append((ranks, dt, label, ms, spread, it, disp, up))
     finally:
         if old:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], capture_output=True)
     print(f"# The implicit engine's levers{' against the engine of ' + args.compare if old else ''}, "
           "paper cell (25000 beads)\n")
-    print(f"Same sheared state for every variant; 4 steps, then {args.steps} timed; one after the other.\n")
+    print(f"Same sheared state for every variant; 4 steps, then {args.steps} timed; one after the other"
+          + (f", in {args.repeat} interleaved rounds: ms/step is a variant's fastest round, + its slowest's excess"
+             if args.repeat > 1 else "") + ".\n")
     print("| ranks | dt (s) | engine | ms/step | h for 150 s | CG iterations/step | largest step (um) | speed-up vs "
           + ref + (" (per step)" if old else " (per simulated s)") + " |")
     print("|---|---|---|---|---|---|---|---|")
-    for ranks, dt, label, ms, it, disp, up in rows:
-        print(f"| {ranks} | {dt:.3g} | {label} | {ms:.1f} | {ms * 1e-3 * 150.0 / dt / 3600:.1f} | {it:.1f} | {disp:.2f} "
+    for ranks, dt, label, ms, spread, it, disp, up in rows:
+        ms_txt = f"{ms:.1f} (+{spread:.1f})" if args.repeat > 1 else f"{ms:.1f}"
+        print(f"| {ranks} | {dt:.3g} | {label} | {ms_txt} | {ms * 1e-3 * 150.0 / dt / 3600:.1f} | {it:.1f} | {disp:.2f} "
               f"| {up:.2f} |")
     source = f"--checkpoint {args.checkpoint}" if args.checkpoint else "--state sheared.data"
     print(f"\nCommand: python benchmarks/engine_levers.py {source} --compare {args.compare} "
           f"--levers {' '.join(args.levers)} --dt {' '.join(f'{d:g}' for d in args.dt)} "
-          f"--ranks {' '.join(map(str, args.ranks))} --steps {args.steps}")
+          f"--ranks {' '.join(map(str, args.ranks))} --steps {args.steps} --repeat {args.repeat}")
 
 
 if __name__ == "__main__":

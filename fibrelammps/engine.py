@@ -50,6 +50,16 @@ def scene_model(cfg: Config) -> Model:
     return model
 
 
+def _bead_ids(ids) -> bool:
+    """Whether ``ids`` is a non-empty sequence of positive integers (LAMMPS atom IDs)."""
+    if isinstance(ids, (str, bytes)):
+        return False
+    try:
+        return len(ids) > 0 and all(int(i) == i and int(i) > 0 for i in ids)
+    except (TypeError, ValueError):
+        return False
+
+
 class Simulation:
     """One run of a scene.
 
@@ -85,9 +95,12 @@ class Simulation:
         self.rundir = RunDir(Path(run_dir) if run_dir else default_run_dir(cfg))
         self.lammps_args = list(lammps_args or [])
         self.extra_commands = list(extra_commands or [])
-        if clamp is not None and not (clamp == "all" or (len(clamp) > 0 and all(int(i) > 0 for i in clamp))):
+        if clamp is not None and not (clamp == "all" or _bead_ids(clamp)):
             raise ValueError(f"clamp: bead IDs (positive integers) or 'all', got {clamp!r}")
         self.clamp = "union all" if clamp == "all" else ("id " + " ".join(str(int(i)) for i in clamp) if clamp else None)
+        # (here, before anything is built: a scene that moves beads itself has its own mobile group)
+        if self.clamp and self.scene.context(cfg, self.model).get("mobile_group", "all") != "all":
+            raise ValueError(f"clamp: the {cfg.values['scene']} scene moves some beads itself; it takes no clamp")
         self.resume = resume
         if self.rundir.size > 1 and self.rotfric_kind == "python":
             raise ConfigError(
@@ -200,9 +213,7 @@ class Simulation:
             "mobile_group": "all",  # the beads the overdamped update moves (a scene may move some itself)
         }
         ctx.update(self.scene.context(self.cfg, m))
-        if self.clamp:
-            if ctx["mobile_group"] != "all":
-                raise ValueError(f"clamp: the {self.cfg.values['scene']} scene moves some beads itself; it takes no clamp")
+        if self.clamp:  # (a scene with its own mobile group takes none: checked in __init__)
             ctx["clamp"], ctx["mobile_group"] = self.clamp, "mobile"
         if self.settle is not None:
             ctx["settle"] = {"steps": self.settle["steps"], "dt": f"{self.settle['dt_s']:.12g}"}

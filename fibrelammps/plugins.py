@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shlex
 import shutil
 import subprocess
 import tempfile
@@ -55,8 +56,16 @@ def _sources(name: str) -> list[Path]:
     return sorted(folder.glob("*.cpp")) + sorted(folder.glob("*.h")) + sorted(common.glob("*.h"))
 
 
+def extra_flags() -> list[str]:
+    """Compiler flags added to every plugin build from ``FIBRELAMMPS_PLUGIN_FLAGS`` (e.g.
+    ``-march=native`` on the machine that runs; the flags are part of the cache key)."""
+    return shlex.split(os.environ.get("FIBRELAMMPS_PLUGIN_FLAGS", ""))
+
+
 def _build_key(name: str, cxx: str) -> str:
     h = hashlib.sha256()
+    if extra_flags():  # (no flags: the keys of before)
+        h.update(repr(extra_flags()).encode())
     for p in _sources(name):
         h.update(p.name.encode())
         h.update(p.read_bytes())
@@ -76,7 +85,7 @@ def build_plugin(name: str, force: bool = False) -> Path:
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
     srcs = [p for p in _sources(name) if p.suffix == ".cpp"]
-    cmd = [cxx, "-std=c++17", "-O3", "-fPIC", "-shared", "-DNDEBUG"]
+    cmd = [cxx, "-std=c++17", "-O3", "-fPIC", "-shared", "-DNDEBUG", *extra_flags()]
     for d in lammps_include_dirs():
         cmd += ["-I", str(d)]
     # write to a temporary name, then rename: a concurrent or interrupted build never

@@ -20,16 +20,35 @@ inline void fibre_affine_map(const double *h, const double *href, double H[3][3]
   H[2][2] = h[2] * c;
 }
 
-// |H - I|_F: bounds how much the affine map changes any distance r (by at most this times r)
-inline double fibre_affine_strain(const double H[3][3])
+// eps = max(1 - s_min, s_max - 1) over the singular values s of H: the affine map changes every
+// distance r by at most eps r, (1 - eps) r <= |H r| <= (1 + eps) r. A simple shear by gamma
+// gives eps = gamma/2 + O(gamma^2), half of |H - I|_F (a pair's separation turns more than it
+// shrinks or grows). The eigenvalues of H^T H by the trigonometric formula for a symmetric 3x3;
+// the margin covers its round-off (~1e-8 of the spread near repeated eigenvalues).
+inline double fibre_affine_distortion(const double H[3][3])
 {
-  double s = 0.0;
+  double S[3][3];
   for (int r = 0; r < 3; r++)
-    for (int c = 0; c < 3; c++) {
-      double e = H[r][c] - (r == c ? 1.0 : 0.0);
-      s += e * e;
-    }
-  return __builtin_sqrt(s);
+    for (int c = 0; c < 3; c++) S[r][c] = H[0][r] * H[0][c] + H[1][r] * H[1][c] + H[2][r] * H[2][c];
+  const double q = (S[0][0] + S[1][1] + S[2][2]) / 3.0;
+  const double off = S[0][1] * S[0][1] + S[0][2] * S[0][2] + S[1][2] * S[1][2];
+  const double d0 = S[0][0] - q, d1 = S[1][1] - q, d2 = S[2][2] - q;
+  const double p = __builtin_sqrt((d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * off) / 6.0);
+  double lmin = q, lmax = q;
+  if (p > 0.0) {
+    // B = (S - q I) / p; its eigenvalues are 2 cos(phi + 2 pi k / 3), det B = 2 cos(3 phi)
+    const double b00 = d0 / p, b11 = d1 / p, b22 = d2 / p;
+    const double b01 = S[0][1] / p, b02 = S[0][2] / p, b12 = S[1][2] / p;
+    double hr = 0.5 * (b00 * (b11 * b22 - b12 * b12) - b01 * (b01 * b22 - b12 * b02) +
+                       b02 * (b01 * b12 - b11 * b02));
+    hr = hr < -1.0 ? -1.0 : (hr > 1.0 ? 1.0 : hr);
+    const double phi = __builtin_acos(hr) / 3.0;
+    lmax = q + 2.0 * p * __builtin_cos(phi);
+    lmin = q + 2.0 * p * __builtin_cos(phi + 2.0943951023931954923);
+  }
+  const double smin = __builtin_sqrt(lmin > 0.0 ? lmin : 0.0), smax = __builtin_sqrt(lmax);
+  const double eps = 1.0 - smin > smax - 1.0 ? 1.0 - smin : smax - 1.0;
+  return eps + 1.0e-6 * p + 1.0e-12;
 }
 
 // out = M d for a 3x3 matrix M (the flow across a separation d: du = M d)

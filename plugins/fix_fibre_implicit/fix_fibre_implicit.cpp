@@ -61,10 +61,10 @@
 // when the box corners have moved by about half the skin, i.e. every few steps of a large
 // time step, although the pairs hardly moved relative to each other. With `reneighbor shear`
 // (for use with neigh_modify every 1000000000 check no) this fix asks for the rebuild
-// instead, when a pair within reach R of each other could have moved by a skin relative to
-// each other at the next force call (which sees the positions of this step's end):
-// 2 max_i |x_i - H x_i,build| + |H - I|_F R >= skin, H = h h_build^-1 the affine map of the
-// box since the build and R =
+// instead, when the distance of a pair that ends within reach R could have fallen by a skin at
+// the next force call (which sees the positions of this step's end):
+// 2d + eps (R + 2d)/(1 - eps) >= skin, d = max_i |x_i - H x_i,build|, H = h h_build^-1 the affine
+// map of the box since the build, eps its distortion (fibre_affine_distortion) and R =
 // the list cutoff plus two l_max (piece centres lie up to l_max from their owner). A uniform
 // shear therefore costs no rebuilds; fix deform's flips still force theirs.
 //
@@ -391,7 +391,8 @@ class FixFibreImplicit : public Fix {
     double **x = atom->x;
     double H[3][3];
     fibre_affine_map(domain->h, hhold, H);
-    const double eps = fibre_affine_strain(H);
+    // the affine map changes a distance r by at most eps r (singular values within 1 -+ eps)
+    const double eps = fibre_affine_distortion(H);
     const double *lo = domain->boxlo;
     double dmax = 0.0;
     if ((int) xhold.size() != 3 * nlocal) dmax = 1.0e300;
@@ -405,7 +406,11 @@ class FixFibreImplicit : public Fix {
       }
     double all = 0.0;
     MPI_Allreduce(&dmax, &all, 1, MPI_DOUBLE, MPI_MAX, world);
-    if (2.0 * all + eps * reach >= neighbor->skin) {
+    // a pair at distance r at the build is at least (1 - eps) r - 2 max|d| apart now; one that
+    // ends within a cutoff c <= reach started within (c + 2 max|d|)/(1 - eps), so its distance fell
+    // by at most eps (reach + 2 max|d|)/(1 - eps) + 2 max|d|: below the skin, no pair beyond the
+    // lists' cutoffs (or the ghost shell) at the build has come within them
+    if (eps >= 1.0 || 2.0 * all + eps * (reach + 2.0 * all) / (1.0 - eps) >= neighbor->skin) {
       next_reneighbor = update->ntimestep + 1;
       n_asked++;
     }

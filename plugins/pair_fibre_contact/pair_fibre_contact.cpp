@@ -42,8 +42,9 @@
 // x), keeping the pairs whose exact piece distance is below R0 = d_cut + M (prune M; M = 0
 // rebuilds the list at every step). It needs no LAMMPS neighbour list, whose bead-pair cutoff
 // 2 l_max + d_cut + skin holds ~40x more piece pairs than interact. The list is built whole
-// when LAMMPS re-neighbours (atom indices change), at set-up, when the box strain
-// |h h_T^-1 - I|_F since any time T at which pairs were decided reaches beta = M/(4 R0), and
+// when LAMMPS re-neighbours (atom indices change), at set-up, when the box's distortion
+// eps(h h_T^-1) (singular values within 1 -+ eps) since any time T at which pairs were decided
+// reaches beta = M/(4 R0), and
 // when more than half of the pieces need a re-search. Otherwise each piece (owned or ghost)
 // keeps its own reference, the pre-images y = H^-1 (x - boxlo) of its two beads under the box
 // map H = h h_0^-1 of the last full build, and is re-searched alone when the bound m_p on the
@@ -52,7 +53,7 @@
 // are dropped and found anew with the current positions, a partner q listed within
 // R0 + (1+beta)/(1-beta) m_q (m_q: q's own bound at that moment). Invariant: a non-excluded
 // pair that is not listed stays at distance >= d_cut until it is next decided. Proof (README,
-// Pair list): with G = h_t h_T^-1 (|G - I| < beta) and p re-searched at T, the separation of
+// Pair list): with G = h_t h_T^-1 (eps(G) < beta) and p re-searched at T, the separation of
 // any two points moves as r(t) = G r(T) + G Delta_q(T) + Delta_p(t) - Delta_q(t), so
 // |r(t)| > (1-beta) |r(T)| - (1+beta) m_q(T) - 2 tau >= (1-beta) R0 - 2 tau = d_cut. Each rank
 // decides for its own pairs; no communication is needed. The partners of each piece stay
@@ -1050,7 +1051,7 @@ class PairFibreContact : public Pair {
     const size_t nev = h_events.size() / 6;
     for (size_t e = 0; e < nev; e++) {
       fibre_affine_map(domain->h, &h_events[6 * e], G);
-      if (fibre_affine_strain(G) >= list_beta) {
+      if (fibre_affine_distortion(G) >= list_beta) {
         build_pairs(nall, x, tag);
         return;
       }

@@ -1453,6 +1453,54 @@ def test_pruned_list_gives_the_same_trajectory(tmp_path, plugin_so, rate, margin
     assert new, "no pair entered the cutoff from beyond d_cut + M: the test does not exercise the trigger"
 
 
+def test_the_box_strain_alone_brings_pairs_into_the_pruned_list(tmp_path, plugin_so):
+    """Pairs that only the box's shear brings together: short fibres along the vorticity axis on a
+    ring around a central one, just beyond d_cut + M in every direction of the shear plane, moved
+    by fix deform's remap alone (no integrator, no LAMMPS re-neighbouring: nothing but the
+    list's strain trigger can list them in time). The pruned list must give the forces of the
+    list rebuilt at every step, at every step, while the ring is sheared by 0.6 into contact
+    (the compressional directions close to 0.76 of their distance), and rebuild about once per
+    strain 2 beta, beta = M / (4 (d_cut + M)): distances change by half the strain (the
+    Frobenius norm of H - I, the bound before, took twice the rebuilds)."""
+    dc, M = 2.5 * D, 0.5 * D
+    R0 = dc + M
+    # the partners one above the other along a long central fibre, so that they touch only it
+    dirs = [sgn * th for th in np.radians(np.arange(0.0, 180.0, 15.0)) for sgn in (1, -1)]
+    dz = 4 * L_SEG
+    box = Box(1.0, 1.0, dz * (len(dirs) + 2), xy=-0.3)
+    nc = int(round(dz * (len(dirs) + 0.5) / L_SEG))
+    fibres = [straight((0.5, 0.5, 0.5 * box.lz), (0, 0, 1), nc)]
+    for k, th in enumerate(dirs):
+        sgn = 1.0 if k % 2 == 0 else -1.0
+        off = sgn * 1.02 * R0 * np.array([np.cos(abs(th)), np.sin(abs(th)), 0.0])
+        fibres.append(straight(np.array([0.5, 0.5, dz * (k + 1.5)]) + off, (0, 0, 1), 3))
+    sysm = chains(fibres, box)
+    gamma, steps, dt = 0.6, 300, 1e-3
+    dyn = [f"fix df all deform 1 xy erate {_g(gamma / (steps * dt))} remap x flip no", f"timestep {_g(dt)}",
+           "neigh_modify every 1000000000 delay 0 check no", "thermo 0"]
+    forces, builds = {}, {}
+    for m in (0.0, M):
+        lm = Lmp(tmp_path, sysm, plugin_so, pair=pair_args(A=500.0, d_cut=dc, extra=f"prune {_g(m)}"), d_cut=dc,
+                 dynamics=dyn, name=f"strain{m:g}")
+        from lammps import LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR
+
+        frames = []
+        lm.L.command(f"run 0 start 0 stop {steps} post no")    # (fix deform takes its rate's end here)
+        for _ in range(steps // 10):
+            # (a set-up would re-neighbour; start/stop keep fix deform's clock)
+            lm.L.command(f"run 10 start 0 stop {steps} pre no post no")
+            frames.append(lm.forces())
+        forces[m] = np.array(frames)
+        builds[m] = lm.L.extract_compute("cp", LMP_STYLE_GLOBAL, LMP_TYPE_VECTOR)[4]
+        lm.close()
+    touching = np.abs(forces[0.0]).max(axis=(1, 2)) > 0
+    assert touching[-1] and not touching[0], "the shear did not bring the ring into contact"
+    assert np.array_equal(forces[0.0], forces[M]), np.abs(forces[0.0] - forces[M]).max()
+    beta = M / (4 * R0)
+    print(f"{builds[M]:.0f} list builds over a strain of {gamma} (beta = {beta:.3f})")
+    assert gamma / (2.2 * beta) <= builds[M] <= gamma / (1.8 * beta) + 2, builds[M]
+
+
 def test_prune_keyword_errors(tmp_path, plugin_so):
     sysm = dense_system(np.random.default_rng(3), nfib=5)
     with pytest.raises(Exception, match="prune must be >= 0"):

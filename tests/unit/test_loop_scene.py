@@ -81,3 +81,20 @@ def test_weakest_link_of_n_joints_at_the_apex_is_one_minus_survival_to_the_n():
         assert law.m_for_mean(mean, 119, 371) == pytest.approx(m, abs=1e-6)
     # the largest of n strengths has a larger mean than one
     assert law.mean(15.0, 119, 371) > one.mean(15.0, 119, 371) + 5
+
+
+def test_a_clamp_is_refused_before_anything_is_built(tmp_path):
+    """The loop test moves its ends itself (its own mobile group): Simulation(clamp=...) says so at
+    construction, before a run directory exists, as it does for bead IDs that are not IDs."""
+    from conftest import make_cfg
+    from fibrelammps.engine import Simulation
+
+    out = tmp_path / "run"
+    with pytest.raises(ValueError, match="loop-test scene moves some beads itself"):
+        Simulation(make_cfg("loop-test"), run_dir=out, progress=False, clamp=[1, 2])
+    for bad in ([], [0, 3], "some"):
+        with pytest.raises(ValueError, match="clamp: bead IDs"):
+            Simulation(make_cfg("single-fibre"), run_dir=out, progress=False, clamp=bad)
+    assert not out.exists() and not list(tmp_path.iterdir())
+    # the scenes whose beads the update moves all take one
+    Simulation(make_cfg("single-fibre"), run_dir=out, progress=False, clamp=[1, 2])

@@ -48,9 +48,13 @@ def test_point_resolves_to_the_paper_cell(study, label, overrides):
     # the paper's cross-section (0.54 L), not a pencil; A in mN; the step within the limits
     assert box[1] == pytest.approx(1.34, rel=0.01) and v["fibres.count"] == 1000
     if v["numerics.integrator"] == "implicit":
-        # the step validated against a 6e-5 s reference on this cell (runs/paper/adaptive_step),
-        # which needs both of the adaptive rules
-        assert model.dt <= 2.4e-4 * (1 + 1e-9)
+        # the Euler step validated against a 6e-5 s reference on this cell (runs/paper/adaptive_step),
+        # which needs both of the adaptive rules; BDF2's default step (the 150 s runs) against that
+        # Euler step through the driver (benchmarks/results/engine_levers_bdf2.md: the same breaks
+        # by 0.5 s within counting noise)
+        # (BDF2: 0.008/G, rounded to whole steps per output interval)
+        bound = 4.85e-4 if v["numerics.implicit_scheme"] == "bdf2" else 2.4e-4
+        assert model.dt <= bound * (1 + 1e-9)
         assert v["numerics.break_substeps"] == "auto" and v["numerics.step_displacement"] == "auto"
     else:
         assert model.dt <= 0.5 * min(model.timestep.limits.values()) * (1 + 1e-9)

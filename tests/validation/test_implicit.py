@@ -136,11 +136,10 @@ def test_cantilever_comes_to_the_moment_law(tmp_path, dt):
                    hydro__rotational_friction=False, run__duration="1 s", run__output_interval="0.25 s",
                    run__timestep=dt, **IMPLICIT)
     # the clamp: beads 1 and 2 outside the implicit fix's group (a zeroed force would not
-    # hold them: the step couples them to their loaded neighbours)
-    extra = ["group clamp id 1 2", "group mobile subtract all clamp", "unfix drag",
-             f"fix drag mobile fibre/implicit {ZETA:.12g} bend {K:.12g} tol 1e-8 reneighbor shear",
-             f"group tip id {n}", f"fix load tip addforce 0.0 {load:.12g} 0.0"]
-    sim, out, _ = run_sim(cfg, tmp_path / "cant", topology=topo, extra_commands=extra)
+    # hold them: the step couples them to their loaded neighbours), under the default scheme
+    extra = [f"group tip id {n}", f"fix load tip addforce 0.0 {load:.12g} 0.0"]
+    sim, out, _ = run_sim(cfg, tmp_path / "cant", topology=topo, extra_commands=extra, clamp=[1, 2])
+    assert "fix             drag mobile fibre/implicit" in (out / "in.lammps").read_text()
     assert np.array_equal(read_dump(out / "traj.lammpsdump").positions()[-1][:2], x0[:2])
     pos = read_dump(out / "traj.lammpsdump").positions()
     assert np.max(np.abs(pos[-1] - pos[-2])) < 1e-6 * L_SEG, "cantilever not at equilibrium"
