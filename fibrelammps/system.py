@@ -80,12 +80,16 @@ class FibreSystem:
         """Atoms LAMMPS holds now (fewer than the scene's when atoms were lost)."""
         return int(self.lmp.get_natoms())
 
-    def bond_lengths(self, x: np.ndarray) -> np.ndarray:
-        """Minimum-image lengths of the current bonds, mm."""
+    def bond_vectors(self, x: np.ndarray) -> np.ndarray:
+        """Minimum-image vectors x_b - x_a of the current bonds (a, b), mm, (n_bonds, 3)."""
         b = self.bonds
         if len(b) == 0:
-            return np.zeros(0)
-        return np.linalg.norm(minimum_image(x[b[:, 1]] - x[b[:, 0]], self.box()), axis=1)
+            return np.zeros((0, 3))
+        return minimum_image(x[b[:, 1]] - x[b[:, 0]], self.box())
+
+    def bond_lengths(self, x: np.ndarray) -> np.ndarray:
+        """Minimum-image lengths of the current bonds, mm."""
+        return np.linalg.norm(self.bond_vectors(x), axis=1)
 
     def delete_bonds(self, rows: np.ndarray) -> None:
         """Delete the bonds at ``rows`` of :attr:`bonds` and the angles across them, in LAMMPS and here."""

@@ -32,6 +32,13 @@ class Context:
         """Bead positions by tag, gathered once per chunk end (collective: every rank asks)."""
         return self.sim.system.positions()
 
+    @cached_property
+    def bond_vectors(self):
+        """Minimum-image vectors x_b - x_a of the current bonds (a, b) (:attr:`System.bonds`), mm,
+        computed once per chunk end for the operations that read them (the stability and breakage
+        checks: the bonds do not change between them)."""
+        return self.sim.system.bond_vectors(self.x)
+
     @property
     def root(self) -> bool:
         """True on the rank that writes files."""

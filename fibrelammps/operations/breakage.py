@@ -54,7 +54,8 @@ class BreakageCheck(Operation):
             return
         x = ctx.x
         box = system.box()
-        alpha = bead_angles(x, system.bonds, box)
+        vec = ctx.bond_vectors  # (shared with the stability check: the same bonds, the same step)
+        alpha = bead_angles(x, system.bonds, box, vec=vec if len(vec) == len(system.bonds) else None)
         if self.last_alpha is not None and len(self.last_alpha) == len(alpha):
             self.max_change = max(self.max_change, float(np.max(np.abs(alpha - self.last_alpha))))
         joints, cut = self.breakage.select(alpha, self.strengths, system.bonds, self.rng)

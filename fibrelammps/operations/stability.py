@@ -46,7 +46,7 @@ class StabilityCheck(Operation):
         reach = RUNAWAY_BOXES * max(box[:3])
         if np.max(np.abs(x)) > reach:
             return f"beads ran away (a position {np.max(np.abs(x)):.3g} mm from the box, bound {reach:.3g} mm)"
-        r = sim.system.bond_lengths(x)
+        r = np.linalg.norm(ctx.bond_vectors, axis=1)
         if len(r) == 0:
             return None
         strain = float(np.max(np.abs(r / sim.model.segment_length - 1.0)))

@@ -50,23 +50,28 @@ def broken_fraction(radius, r_min: float, r_max: float, m: float):
     return np.expm1(m * x) / math.expm1(m)
 
 
-def bead_angles(x: np.ndarray, bonds: np.ndarray, box: tuple) -> np.ndarray:
+def bead_angles(x: np.ndarray, bonds: np.ndarray, box: tuple, vec: np.ndarray | None = None) -> np.ndarray:
     """Bend angle (rad) at every bead between its backward and forward bond (0 at ends).
 
-    ``bonds`` are (k, k+1) pairs of 0-based bead ids; ``x`` positions by bead id.
+    ``bonds`` are (k, k+1) pairs of 0-based bead ids; ``x`` positions by bead id; ``vec``, if
+    given, the bonds' minimum-image vectors x_b - x_a (computed here otherwise).
     """
     from .hydro import minimum_image
 
     n = len(x)
     fwd = np.full(n, -1)
     fwd[bonds[:, 0]] = np.arange(len(bonds))
-    vec = minimum_image(x[bonds[:, 1]] - x[bonds[:, 0]], box) if len(bonds) else np.zeros((0, 3))
+    if vec is None:
+        vec = minimum_image(x[bonds[:, 1]] - x[bonds[:, 0]], box) if len(bonds) else np.zeros((0, 3))
     alpha = np.zeros(n)
     k = np.nonzero((fwd[:-1] >= 0) & (fwd[1:] >= 0))[0] + 1  # beads with both bonds
     if len(k):
         a, b = vec[fwd[k - 1]], vec[fwd[k]]
-        cross = np.linalg.norm(np.cross(a, b), axis=1)
-        alpha[k] = np.arctan2(cross, np.einsum("ij,ij->i", a, b))
+        # |a x b| by components (np.cross is ~1.5x slower here; this runs at every check)
+        cx = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+        cy = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+        cz = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+        alpha[k] = np.arctan2(np.sqrt(cx * cx + cy * cy + cz * cz), np.einsum("ij,ij->i", a, b))
     return alpha
 
 

@@ -44,6 +44,28 @@ def _kinked_chain(n, k, alpha, second=None):
     return np.array(x)
 
 
+def test_joint_angles_of_a_chain_bent_in_three_dimensions():
+    """Every joint of a random 3-D chain, also across the periodic box and a tilted one, against
+    the angle of the two bonds from their dot product (away from 0 and pi, where arccos is exact
+    enough)."""
+    rng = np.random.default_rng(11)
+    n = 400
+    steps = rng.normal(size=(n - 1, 3))
+    steps *= L_SEG / np.linalg.norm(steps, axis=1, keepdims=True)
+    x = np.vstack([np.zeros(3), np.cumsum(steps, axis=0)])
+    bonds = np.column_stack([np.arange(n - 1), np.arange(1, n)])
+    a, b = steps[:-1], steps[1:]
+    ref = np.arccos(np.einsum("ij,ij->i", a, b) / L_SEG**2)
+    ok = (ref > 0.05) & (ref < np.pi - 0.05)
+    box = (0.7, 0.6, 0.5, 0.25, 0.1, -0.15)
+    H = np.array([[box[0], box[3], box[4]], [0.0, box[1], box[5]], [0.0, 0.0, box[2]]])
+    wrapped = x - np.floor(x @ np.linalg.inv(H).T) @ H.T  # every bead into the box: bonds cross it
+    for pos in (x, wrapped):
+        got = bead_angles(pos, bonds, box)
+        assert got[0] == 0.0 and got[-1] == 0.0
+        assert np.allclose(got[1:-1][ok], ref[ok], atol=1e-9), np.abs(got[1:-1][ok] - ref[ok]).max()
+
+
 @pytest.mark.parametrize("alpha", [0.1, 0.3, 0.5, 0.9])
 def test_an_isolated_kink_reads_R_equals_l_over_alpha(alpha):
     """A bend concentrated at one bead is the paper's joint at that bead: R = l/alpha (not 2l/alpha)."""
