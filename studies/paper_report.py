@@ -287,6 +287,10 @@ def _grid(reps, params, out, md, trends, plt, exp=None):
         if lo:
             trends.append(_trend_line(f"larger R_c breaks faster (Fig. 7, A = {a} mN)", ln_end(lo, a), ln_end(hi, a),
                                       f"Ln(R_c {lo}) - Ln(R_c {hi}) at {t_end:g} s"))
+            if all(g(rc, a) for rc in RCS):  # and at each step of the three radii (monotone)
+                for x, y in zip(RCS[:-1], RCS[1:]):
+                    trends.append(_trend_line(f"...from R_c {x} to {y} um (A = {a} mN)", ln_end(x, a), ln_end(y, a),
+                                              f"Ln(R_c {x}) - Ln(R_c {y}) at {t_end:g} s"))
             # the same without the packing's burst (its joints bent past l/R_c go at the first checks)
             late = lambda rc: by_rep(g(rc, a), lambda p: breaks_before(p, t_end) - breaks_before(p, BURST_S))  # noqa: E731
             trends.append(_trend_line(f"...after the packing's burst (A = {a} mN)", late(hi), late(lo),
