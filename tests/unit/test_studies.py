@@ -144,6 +144,11 @@ def test_run_and_report_through_the_sweep_on_a_shrunken_cell(tmp_path):
     assert all((d[r] / "orientation.csv").exists() for lab, d in dirs.items() if lab in grid_labels for r in (0, 1))
     trends = pd.read_csv(tmp_path / "out" / "trend_table.csv")
     assert any(trends["paper's claim"].str.startswith("larger R_c breaks faster"))
+    # with the three radii at an A, each step between them has its own paired row (monotone?)
+    steps = trends[trends["paper's claim"].str.startswith("...from R_c")]
+    assert sorted(steps["paper's claim"].str.extract(r"from R_c (\d+) to (\d+)").agg(" ".join, axis=1)) == \
+        sorted(["200 250", "250 300"] * 3)
+    assert steps["difference"].str.endswith("(n = 2)").all()
     # a user's Couette experiment (in its own units) overlaid and compared with every point
     exp = tmp_path / "couette.csv"
     exp.write_text("time [ms], Ln [um], Lw [um]\n0, 300, 300\n0.5, 290, 296\n0.9, 270, 290\n5, 200, 250\n")
