@@ -129,3 +129,28 @@ run 0 start 0 stop 1000
     fr = ref.forces(x, f_plain, (1.4, 1.4, 1.4, 0.0, 0.0, 0.0), G)
     assert np.abs(fr).max() > 1e-3 * np.abs(f_plain).max()
     assert np.allclose(f_fix - f_plain, fr, rtol=1e-8, atol=1e-9 * np.abs(fr).max())
+
+
+def test_extra_compiler_flags_build_their_own_plugin(tmp_path, monkeypatch):
+    """FIBRELAMMPS_PLUGIN_FLAGS is added to the build and to its cache key: a build with flags
+    lives beside the plain one (and loads), and no flags keep the plain build's key."""
+    monkeypatch.setenv("FIBRELAMMPS_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("FIBRELAMMPS_PLUGIN_FLAGS", raising=False)
+    plain = build_plugin("angle_fibre_bend")
+    monkeypatch.setenv("FIBRELAMMPS_PLUGIN_FLAGS", "-O2 -DFIBRE_TEST_FLAG=1")
+    flagged = build_plugin("angle_fibre_bend")
+    assert flagged != plain and flagged.exists() and plain.exists()
+    monkeypatch.setenv("FIBRELAMMPS_PLUGIN_FLAGS", "")
+    assert build_plugin("angle_fibre_bend") == plain
+    lmp = new_lammps()
+    try:
+        lmp.command(f"plugin load {flagged}")
+        assert lmp.has_style("angle", "fibre/bend")
+    finally:
+        lmp.close()
+    # the flags reach the compiler: one it does not know fails the build, with its message
+    from fibrelammps.plugins import PluginBuildError
+
+    monkeypatch.setenv("FIBRELAMMPS_PLUGIN_FLAGS", "--no-such-flag-here")
+    with pytest.raises(PluginBuildError, match="no-such-flag-here"):
+        build_plugin("angle_fibre_bend")
