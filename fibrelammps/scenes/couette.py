@@ -187,7 +187,8 @@ class Couette(Scene):
             "contact_zeta": f"{model.drag.zeta:.10g}" if c["mu"] > 0 else None,
             "skin": f"{skin:.10g}",
             # the partner bead of every ghost segment owner must be present (plugin README)
-            "comm_cutoff": f"{3.0 * c['l_max'] + c['d_cut'] + skin + 1e-6:.10g}",
+            # the partners of ghosts within the list (+ skin), one bond on, + a skin of motion
+            "comm_cutoff": f"{3.0 * c['l_max'] + c['d_cut'] + 2.0 * skin + 1e-6:.10g}",
         }
 
     def plugins(self, cfg) -> list:

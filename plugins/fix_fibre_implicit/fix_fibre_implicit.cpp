@@ -65,7 +65,9 @@
 // the next force call (which sees the positions of this step's end):
 // 2d + eps (R + 2d)/(1 - eps) >= skin, d = max_i |x_i - H x_i,build|, H = h h_build^-1 the affine
 // map of the box since the build, eps its distortion (fibre_affine_distortion) and R =
-// the list cutoff plus two l_max (piece centres lie up to l_max from their owner). A uniform
+// the list cutoff plus two l_max (piece centres lie up to l_max from their owner), or the comm
+// cutoff less a skin if larger (the ghost shell holds for those pairs: an owned bead and a bead
+// beyond the shell at the build, which a tilted rank boundary brings closer). A uniform
 // shear therefore costs no rebuilds; fix deform's flips still force theirs.
 //
 // Output: a global vector [1] CG iterations of the last step, [2] mean iterations per step,
@@ -434,6 +436,11 @@ class FixFibreImplicit : public Fix {
       const double *lm = (const double *) p->extract("l_max", dim);
       bond_limit = lm ? *lm : 0.0;
     }
+    // and the ghost shell's: LAMMPS promises every atom within its comm cutoff less a skin of
+    // an owned one (the contact style's bonded partners of ghosts, beyond its list), and a
+    // rank boundary that the shear tilts brings the atoms beyond the shell closer like any pair
+    if (comm->mode == Comm::SINGLE)
+      reach = std::max(reach, std::max(comm->cutghostuser, neighbor->cutneighmax) - neighbor->skin);
     halted = false;    // a new run: the driver has put the chunk back
   }
 

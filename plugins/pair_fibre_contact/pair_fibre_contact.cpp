@@ -276,17 +276,19 @@ class PairFibreContact : public Pair {
     if (mu_f > 0.0 && !comm->ghost_velocity)
       error->all(FLERR, "pair fibre/contact with mu_f > 0 requires comm_modify vel yes");
 
-    double need = cut_bead + neighbor->skin + l_max;
+    // a ghost owner within cut_bead + skin of an owned bead needs its partner (one bond on),
+    // and that pair may have closed by a skin since the ghosts were sent
+    double need = cut_bead + 2.0 * neighbor->skin + l_max;
     if (comm->mode == Comm::SINGLE) {
       if (comm->cutghostuser < need * (1.0 - 1.0e-12))
         error->all(FLERR,
-                   "pair fibre/contact needs comm_modify cutoff >= 3*l_max + d_cut + skin = "
+                   "pair fibre/contact needs comm_modify cutoff >= 3*l_max + d_cut + 2*skin = "
                    "{:.8g} (have {:.8g}), so that the partner bead of every ghost segment "
                    "owner is present",
                    need, comm->cutghostuser);
     } else if (comm->me == 0) {
       error->warning(FLERR, "pair fibre/contact: cannot check the multi-mode comm cutoff; it "
-                            "must be >= 3*l_max + d_cut + skin");
+                            "must be >= 3*l_max + d_cut + 2*skin");
     }
 
 
@@ -767,7 +769,7 @@ class PairFibreContact : public Pair {
   // Marks the ghost pieces that cannot be used (partner absent, or only a wrong image of it:
   // a piece longer than l_max) and finds the largest bounding-sphere radius. Such a ghost is
   // binned at its bead and is an error only within the bead distance 2 l_max + d_cut + skin
-  // of an owned bead, where comm_modify cutoff >= 3 l_max + d_cut + skin promises the partner.
+  // of an owned bead, where comm_modify cutoff >= 3 l_max + d_cut + 2 skin promises the partner.
   void mark_missing(int nall, tagint *tag)
   {
     const int nlocal = atom->nlocal;
@@ -925,8 +927,8 @@ class PairFibreContact : public Pair {
     } else
       error->one(FLERR,
                  "pair fibre/contact: bonded partner of ghost atom {} not present; set "
-                 "comm_modify cutoff >= 3*l_max + d_cut + skin = {:.8g}",
-                 tag[j], pr + l_max);
+                 "comm_modify cutoff >= 3*l_max + d_cut + 2*skin = {:.8g}",
+                 tag[j], pr + l_max + neighbor->skin);
   }
 
   // whether the pair (i, j) of usable pieces is not excluded and its exact piece distance

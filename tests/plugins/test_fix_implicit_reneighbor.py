@@ -89,3 +89,93 @@ def test_the_shear_alone_triggers_the_rebuilds_that_the_pairs_need(tmp_path, fix
     expect = abs(gamma) * (CUT + SKIN) / (2 * SKIN)
     print(f"strain {gamma}: {asked:.0f} re-neighbourings asked (about {expect:.1f} expected)")
     assert 0.7 * expect <= asked <= 1.3 * expect + 1, asked
+
+
+# Run on each of two ranks: beads moved by the box alone (no forces: the motion is exactly
+# affine) in a long box split in x, where the tilted rank boundary brings beads towards the
+# owned ones at first order in the strain. After every step each rank checks LAMMPS' promise of
+# the ghost shell: every bead within (comm cutoff - skin) of an owned bead is there (owned or
+# ghost, at its minimum image).
+_GHOST_PROBE = r"""
+import json, sys
+import numpy as np
+from fibrelammps._lammps import new_lammps
+data, so, out, comm, skin, cut, zeta, rate, dt, steps = sys.argv[1:11]
+skin, comm, steps = float(skin), float(comm), int(steps)
+L = new_lammps()
+for line in ["units lj", "atom_style molecular", "atom_modify map array", "boundary p p p", "newton on",
+             "processors 2 1 1", f"read_data {data}", f"plugin load {so}", f"pair_style zero {cut}",
+             "pair_coeff * *", f"neighbor {skin} bin", "neigh_modify every 1000000000 delay 0 check no",
+             f"comm_modify cutoff {comm}", f"fix df all deform 1 xy erate {rate} remap x flip yes",
+             f"fix drag all fibre/implicit {zeta} bend 0 tol 1e-12 reneighbor shear", f"timestep {dt}",
+             "thermo 0"]:
+    L.command(line)
+need = comm - skin
+rank = L.extract_setting("world_rank")
+missing, checked, tilts = 0, 0, []
+L.command(f"run 0 start 0 stop {steps} post no")
+for step in range(steps):
+    L.command(f"run 1 start 0 stop {steps} pre no post no")
+    boxlo, boxhi, xy, yz, xz, _, _ = L.extract_box()
+    H = np.array([[boxhi[0] - boxlo[0], xy, xz], [0.0, boxhi[1] - boxlo[1], yz], [0.0, 0.0, boxhi[2] - boxlo[2]]])
+    Hinv = np.linalg.inv(H)
+    tilts.append(xy / H[1, 1])
+    X = np.array(L.gather_atoms("x", 1, 3)).reshape(-1, 3)  # every bead, by tag (a collective call)
+    nl, ng = L.extract_setting("nlocal"), L.extract_setting("nghost")
+    tag = L.numpy.extract_atom("id", nelem=nl + ng).copy()
+    x = L.numpy.extract_atom("x", nelem=nl + ng).copy()
+    for i in range(nl):
+        d = X - x[i]
+        lam = d @ Hinv.T
+        d = (lam - np.round(lam)) @ H.T
+        r = np.linalg.norm(d, axis=1)
+        for k in np.flatnonzero((r < need) & (np.arange(len(X)) + 1 != tag[i])):
+            checked += 1
+            copies = x[tag == k + 1]
+            if not (np.linalg.norm(copies - (x[i] + d[k]), axis=1) < 1e-9).any():
+                missing += 1
+asked = L.extract_fix("drag", 0, 1, 4)
+L.close()
+with open(f"{out}.{rank}.json", "w") as f:
+    json.dump(dict(missing=missing, checked=checked, asked=asked, tilt_max=max(map(abs, tilts)),
+                   tilt_min=min(tilts), tilt_last=tilts[-1]), f)
+"""
+
+
+def test_the_ghost_shell_holds_between_the_rebuilds_of_a_sheared_box(tmp_path, fix_so):
+    """The rebuild criterion must keep LAMMPS' ghost shell, not only the pair lists: the
+    contact style needs the bonded partners of ghosts up to the comm cutoff less a skin, which
+    reaches beyond its list. A tilted boundary between the ranks approaches the beads beyond it
+    by up to half the comm cutoff per unit strain (at a tilt of one box height), so a criterion
+    that bounds only the pairs within the list's reach lets beads within (comm cutoff - skin) of
+    an owned bead be absent. The case of the crashed R_c 200 um ramp run at t = 7.8 s."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    mpirun = Path(sys.executable).parent / "mpirun"
+    if not mpirun.exists():
+        pytest.skip("no mpirun next to the Python executable")
+    rng = np.random.default_rng(5)
+    # a box three heights long: its tilt runs to 1.5 heights before each flip
+    box = (3.0, 1.0, 0.6, 0.9)
+    X = rng.uniform(0.0, 1.0, (700, 3)) @ np.array([[box[0], box[3], 0.0], [0.0, box[1], 0.0], [0.0, 0.0, box[2]]]).T
+    data = tmp_path / "beads.data"
+    _data(data, X, box)
+    comm = CUT + SKIN + 0.15  # the contact style's shell: beyond its list by more than a bond
+    steps, dt, rate = 300, 1e-3, 10.0  # 0.01 strain per step, 3 strain units, two flips
+    script = tmp_path / "probe.py"
+    script.write_text(_GHOST_PROBE)
+    out = tmp_path / "probe"
+    proc = subprocess.run([str(mpirun), "-np", "2", sys.executable, str(script), str(data), str(fix_so), str(out),
+                           str(comm), str(SKIN), str(CUT), str(ZETA), str(rate), str(dt), str(steps)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    res = [json.loads(Path(f"{out}.{r}.json").read_text()) for r in (0, 1)]
+    print(res)
+    assert all(r["tilt_max"] > 1.2 for r in res)  # through the large tilts, and flipped
+    assert sum(r["checked"] for r in res) > 10000
+    # rebuilds rare: the hard regime (every step would keep the shell trivially)
+    assert res[0]["asked"] < steps / 4, res[0]["asked"]
+    assert sum(r["missing"] for r in res) == 0, res

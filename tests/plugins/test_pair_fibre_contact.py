@@ -175,8 +175,9 @@ def write_data(path, sysm, angles=False):
 
 
 def comm_cutoff(d_cut, skin, l_max=L_MAX):
-    """Ghost cutoff the style needs: bead-pair cutoff 2 l_max + d_cut, plus skin, plus one bond."""
-    return 3 * l_max + d_cut + skin
+    """Ghost cutoff the style needs: bead-pair cutoff 2 l_max + d_cut, plus skin, plus one bond,
+    plus the skin by which pairs may close between rebuilds."""
+    return 3 * l_max + d_cut + 2 * skin
 
 
 def input_lines(data, so, pair, *, d_cut, skin=0.02, special="0 0 1", newton="on", extra_pre=(),
