@@ -34,6 +34,9 @@ LEVERS = {
                                                      "numerics.contact_newton": "0"}, ""),
     "bdf2-sgs": ("BDF2, sgs preconditioner, contact iterations on",
                  {"numerics.implicit_scheme": "bdf2", "numerics.contact_newton": "8"}, "precondition sgs"),
+    "bdf2-rotfric": ("BDF2, rotational friction in the linear system (rotfric yes)",
+                     {"numerics.implicit_scheme": "bdf2", "numerics.contact_newton": "8",
+                      "hydro.rotational_friction_fix": "implicit"}, ""),
 }
 BDF2 = {"numerics.implicit_scheme": "bdf2", "numerics.contact_newton": "8"}
 # levers outside the config: LAMMPS commands before the data file is read, and the plugins' build

@@ -82,7 +82,7 @@ SCHEMA: dict[str, Field] = {
     "flow.ramp_steps": Field("int", 10, "number of equal shear-rate steps of the ramp (levels G*k/n, k = 0..n-1)", positive=True),
     # hydrodynamics
     "hydro.rotational_friction": Field("bool", True, "rotational bead friction 8*pi*mu*a^3 (paper eq. 8)"),
-    "hydro.rotational_friction_fix": Field("choice", "python", "implementation: 'python' (fix external callback, serial) or 'plugin' (C++ fix fibre/rotfric, MPI, fast)", choices=("python", "plugin"), physics=False),
+    "hydro.rotational_friction_fix": Field("choice", "python", "implementation: 'python' (fix external callback, serial), 'plugin' (C++ fix fibre/rotfric, MPI, fast; explicit in the implicit step) or 'implicit' (in the implicit step's linear system: fix fibre/implicit rotfric yes; numerics.integrator = 'implicit' only)", choices=("python", "plugin", "implicit"), physics=False),
     # bending
     "bending.style": Field("choice", "exact", "joint moment: 'exact' M = alpha*EI/l (plugin) or 'cosine' (LAMMPS, K sin alpha)", choices=("exact", "cosine")),
     # breakage

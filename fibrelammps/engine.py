@@ -162,7 +162,7 @@ class Simulation:
     # ------------------------------------------------------------------ input
     @property
     def rotfric_kind(self) -> str | None:
-        """'python', 'plugin' or None (rotational friction off)."""
+        """'python', 'plugin', 'implicit' or None (rotational friction off)."""
         if self.model.rotational is None:
             return None
         return self.cfg.values["hydro.rotational_friction_fix"]

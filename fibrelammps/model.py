@@ -157,6 +157,9 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
     drag = StokesDrag(mu, l, D)
     bending = Bending(E, D, l, style=v["bending.style"])
     rot = RotationalFriction(mu, l, D) if v["hydro.rotational_friction"] else None
+    if rot and v["hydro.rotational_friction_fix"] == "implicit" and v["numerics.integrator"] != "implicit":
+        raise ConfigError("hydro.rotational_friction_fix: 'implicit' is part of the implicit step; with "
+                          "numerics.integrator = 'explicit' use 'plugin' or 'python'")
 
     zeta = drag.zeta
     safety = v["numerics.safety"]

@@ -4,6 +4,7 @@
 //
 //   fix ID group fibre/implicit zeta bend K [tol T] [error ETA EPS] [maxiter N] [contacts N E]
 //       [precondition sgs|jacobi] [stretch retry|error] [reneighbor shear|lammps] [scheme euler|bdf2]
+//       [rotfric yes|no]
 //
 // Model. Each bead moves with the flow plus its force over its drag, zeta (x' - x)/dt =
 // zeta u(x') + F(x'). Linearising F(x') = F(x) - J (x' - x) and leaving the affine part to
@@ -21,7 +22,8 @@
 //     separation, k = -dF_N/dd.
 // Forces themselves are the styles' own (exact); only the step's linear response is
 // approximated, so a converged step has first-order accuracy in dt and no stiffness limit.
-// Friction, rotational friction and other forces enter the right-hand side explicitly.
+// Friction and other forces enter the right-hand side explicitly; so does the rotational
+// friction, unless `rotfric yes` (see rotfric_rhs()) takes it into the linear system.
 // Atoms outside the fix group do not move (delta = 0: a clamp), but still load the others.
 //
 // Solver. Conjugate gradients over the owned atoms. The blocks of the preconditioner are the
@@ -118,11 +120,14 @@ inline double dot3(const double *a, const double *b)
   return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
 }
 
-// a bond's linear response: y = s [ (e.d) e + c (d - (e.d) e) ] on d = p_i - p_j
+// a bond's linear response: y = s [ (e.d) e + c (d - (e.d) e) ] on d = p_i - p_j, and with
+// rotfric yes its rotational friction's, rw rkm (d - (em.d) em) (rw its weight): rk = c_b / |r|^2
+// of the state, and em, rkm the same of the bond where the step linearises it (BDF2: extrapolated)
 struct BondLink {
   int i, j;
   double e[3];
   double s, c;
+  double rk, rkm, em[3];
 };
 
 // a joint's: G p = Pb (p_k - p_j) - Pa (p_j - p_i), Pa = (I - ta ta^T)/|a| (stored as ta, 1/|a|)
@@ -148,7 +153,7 @@ class FixFibreImplicit : public Fix {
     if (narg < 6 || strcmp(arg[4], "bend") != 0)
       error->all(FLERR, "Illegal fix fibre/implicit command: fix ID all fibre/implicit zeta bend K "
                         "[tol T] [error ETA EPS] [maxiter N] [contacts N E] [precondition sgs|jacobi] "
-                        "[stretch retry|error] [reneighbor shear|lammps] [scheme euler|bdf2]");
+                        "[stretch retry|error] [reneighbor shear|lammps] [scheme euler|bdf2] [rotfric yes|no]");
     zeta = utils::numeric(FLERR, arg[3], false, lmp);
     kbend = utils::numeric(FLERR, arg[5], false, lmp);
     if (zeta <= 0.0) error->all(FLERR, "fix fibre/implicit: zeta must be > 0");
@@ -213,9 +218,18 @@ class FixFibreImplicit : public Fix {
           bdf2 = false;
         else
           error->all(FLERR, "fix fibre/implicit: scheme must be euler or bdf2");
+      } else if (strcmp(arg[iarg], "rotfric") == 0) {
+        // rotfric yes: the rotational bead friction (paper eq. 8; fix fibre/rotfric's physics)
+        // as a drag on each bond's rotation in the step's linear system (rotfric_rhs())
+        if (strcmp(arg[iarg + 1], "yes") == 0)
+          rotfric = true;
+        else if (strcmp(arg[iarg + 1], "no") == 0)
+          rotfric = false;
+        else
+          error->all(FLERR, "fix fibre/implicit: rotfric must be yes or no");
       } else
         error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, error, maxiter, contacts, precondition, "
-                   "stretch, reneighbor or scheme", arg[iarg]);
+                   "stretch, reneighbor, scheme or rotfric", arg[iarg]);
     }
     time_integrate = 1;
     vector_flag = 1;
@@ -329,6 +343,17 @@ class FixFibreImplicit : public Fix {
       if (!bond_k || !bond_r0) error->all(FLERR, "fix fibre/implicit: cannot read the harmonic bond coefficients");
     }
     pred_joints = force->angle && kbend > 0.0 && utils::strmatch(force->angle_style, "^fibre/bend");
+    if (rotfric) {
+      int flag = -1, cols = -1;
+      irotc = atom->find_custom("rotc", flag, cols);
+      if (irotc < 0 || flag != 1 || cols != 0)
+        error->all(FLERR, "fix fibre/implicit rotfric yes needs the per-atom double 'rotc' (fix property/atom "
+                          "d_rotc ghost yes)");
+      for (int i = 0; i < modify->nfix; i++)
+        if (utils::strmatch(modify->fix[i]->style, "^fibre/rotfric"))
+          error->all(FLERR, "fix fibre/implicit rotfric yes holds the rotational friction: fix {} would count it "
+                            "twice", modify->fix[i]->id);
+    }
     jac = nullptr;
     if (force->pair) {
       Pair *p = force->pair_match("fibre/contact", 1, 0);
@@ -683,6 +708,14 @@ class FixFibreImplicit : public Fix {
   bigint n_asked = 0;
   double disp_max = 0.0;  // largest |displacement relative to the flow| of an owned bead in one step, mm
   bool stretch_retry = false;    // stretch retry: bonds past l_max recorded, not an error
+  // rotfric yes: the rotational friction in the matrix, weight rot_w on each bond's rk (A holds
+  // dt J: rot_w = (zdiag / zeta) / dt, so that A gains a0 rk P on the bond's relative motion)
+  bool rotfric = false;
+  int irotc = -1;
+  double rot_w = 0.0;
+  bool rot_extrap = false;    // BDF2: the friction's geometry extrapolated by w_extrap, from hx (delta_n)
+  double w_extrap = 0.0, Mx[3][3];
+  std::vector<double> hx;
   bool halted = false;           // a bond went past l_max in this run: no more motion until the next
   double bond_limit = 0.0;       // the contact style's l_max (0: no guard)
 
@@ -707,6 +740,20 @@ class FixFibreImplicit : public Fix {
         for (int k = 0; k < 3; k++) b.e[k] = d[k] / len;
         b.s = 2.0 * bond_k[type];
         b.c = len > bond_r0[type] ? 1.0 - bond_r0[type] / len : 0.0;
+        // the lower-tag atom carries the bond's coefficient (as for fix fibre/rotfric)
+        const double cb = rotfric ? atom->dvector[irotc][atom->tag[b.i] < atom->tag[b.j] ? b.i : b.j] : 0.0;
+        b.rk = cb / (len * len);
+        // BDF2 takes the friction's geometry at the extrapolated state, d + w (d_n - d_n-1),
+        // d_n - d_n-1 = dt M d + (delta_n,i - delta_n,j) + O(dt^2) (at x_n it would be first order)
+        double dm[3] = {d[0], d[1], d[2]};
+        if (rot_extrap) {
+          double md[3];
+          fibre_affine_apply(Mx, d, md);
+          for (int k = 0; k < 3; k++) dm[k] += w_extrap * (update->dt * md[k] + hx[3 * b.i + k] - hx[3 * b.j + k]);
+        }
+        const double lm = sqrt(dot3(dm, dm));
+        for (int k = 0; k < 3; k++) b.em[k] = dm[k] / lm;
+        b.rkm = cb / (lm * lm);
         bonds.push_back(b);
       }
     }
@@ -736,11 +783,12 @@ class FixFibreImplicit : public Fix {
   }
 
   // the responses of one link to the relative displacements it sees (y += J v, scattered)
-  static void bond_response(const BondLink &b, const double *d, double *y)
+  // (rw: the rotational friction's weight; 0 for the stiffness alone)
+  static void bond_response(const BondLink &b, const double *d, double *y, double rw)
   {
-    const double ed = dot3(b.e, d);
+    const double ed = dot3(b.e, d), tr = b.s * b.c, rr = rw * b.rkm, emd = dot3(b.em, d);
     for (int k = 0; k < 3; k++) {
-      double f = b.s * (ed * b.e[k] + b.c * (d[k] - ed * b.e[k]));
+      double f = b.s * ed * b.e[k] + tr * (d[k] - ed * b.e[k]) + rr * (d[k] - emd * b.em[k]);
       y[3 * b.i + k] += f;
       y[3 * b.j + k] -= f;
     }
@@ -774,17 +822,18 @@ class FixFibreImplicit : public Fix {
   // y += J v (y, v over owned + ghost atoms, 3 per atom)
   void apply_J(const double *v, double *y) const
   {
-    apply_bonded(v, y, true);
+    apply_bonded(v, y, true, rot_w);
     apply_contacts(v, y);
   }
 
-  // the bonds' and (with_joints) the joints' share of y += J v
-  void apply_bonded(const double *v, double *y, bool with_joints) const
+  // the bonds' and (with_joints) the joints' share of y += J v, the bonds' rotational friction
+  // with weight rw
+  void apply_bonded(const double *v, double *y, bool with_joints, double rw) const
   {
     for (const BondLink &b : bonds) {
       const double *vi = &v[3 * b.i], *vj = &v[3 * b.j];
       double d[3] = {vi[0] - vj[0], vi[1] - vj[1], vi[2] - vj[2]};
-      bond_response(b, d, y);
+      bond_response(b, d, y, rw);
     }
     if (!with_joints) return;
     for (const JointLink &jl : joints) {
@@ -836,11 +885,14 @@ class FixFibreImplicit : public Fix {
     }
   }
 
-  // a bond's stiffness s [(1 - c) e e^T + c I]: its (i, i) and (j, j) blocks; (i, j) is minus it
-  static void bond_matrix(const BondLink &b, double *m)
+  // a bond's stiffness s [(1 - c) e e^T + c I] and its rotational friction rot_w rk (I - e e^T):
+  // its (i, i) and (j, j) blocks; (i, j) is minus it
+  void bond_matrix(const BondLink &b, double *m) const
   {
+    const double tr = b.s * b.c, rr = rot_w * b.rkm;
     for (int r = 0; r < 3; r++)
-      for (int c = 0; c < 3; c++) m[3 * r + c] = b.s * ((1.0 - b.c) * b.e[r] * b.e[c] + (r == c ? b.c : 0.0));
+      for (int c = 0; c < 3; c++)
+        m[3 * r + c] = (b.s - tr) * b.e[r] * b.e[c] + (r == c ? tr + rr : 0.0) - rr * b.em[r] * b.em[c];
   }
 
   // a joint's J = K G^T G, G = [Pa, -(Pa + Pb), Pb], from its projectors Pa = ia (I - ta ta^T),
@@ -897,7 +949,7 @@ class FixFibreImplicit : public Fix {
     for (const BondLink &b : bonds) {
       double d[3] = {x[b.i][0] - x[b.j][0], x[b.i][1] - x[b.j][1], x[b.i][2] - x[b.j][2]}, du[3];
       mul(d, du);
-      bond_response(b, du, y);
+      bond_response(b, du, y, 0.0);
     }
     if (with_joints)
     for (const JointLink &jl : joints) {
@@ -917,6 +969,33 @@ class FixFibreImplicit : public Fix {
         mul(lk.del, du);
         contact_response(lk, du, y);
       }
+    if (rotfric) rotfric_rhs(y, -1.0 / update->dt);    // (y is taken times -dt^2: + dt F_rot)
+  }
+
+  // rotfric yes: the rotational friction (paper eq. 8) on a bond d = x_i - x_j that turns at
+  // omega = d x (v_i - v_j) / |d|^2 in fluid turning at Omega (the antisymmetric part W of the
+  // flow's gradient M) is the couple F_i = -F_j = -rk P (v_i - v_j - W d), rk = c_b / |d|^2,
+  // P = I - e e^T (fix fibre/rotfric's T x d / |d|^2 with T = c_b (Omega - omega)). With v the
+  // flow M d plus the non-affine motion, F_i = -rk P (E d) - rk P (v_i - v_j)_non-affine, E = M - W
+  // the strain rate: the second, linear in the step's displacement, is in the matrix (bond_matrix(),
+  // apply_bonded(), weight rot_w: the drag's own a0 / dt); the first is a force of the state, added
+  // here (times scale: y += scale F_strain, owned and ghost entries)
+  void rotfric_rhs(double *y, double scale) const
+  {
+    double M[3][3];
+    fibre_affine_rate(domain->h_rate, domain->h_inv, M);
+    double **x = atom->x;
+    for (const BondLink &b : bonds) {
+      if (!(b.rk > 0.0)) continue;
+      double d[3] = {x[b.i][0] - x[b.j][0], x[b.i][1] - x[b.j][1], x[b.i][2] - x[b.j][2]}, ed[3];
+      for (int r = 0; r < 3; r++) ed[r] = 0.5 * ((M[r][0] + M[0][r]) * d[0] + (M[r][1] + M[1][r]) * d[1] + (M[r][2] + M[2][r]) * d[2]);
+      const double t = dot3(b.e, ed);
+      for (int k = 0; k < 3; k++) {
+        const double f = -scale * b.rk * (ed[k] - t * b.e[k]);
+        y[3 * b.i + k] += f;
+        y[3 * b.j + k] -= f;
+      }
+    }
   }
 
   // --- communication helpers -------------------------------------------------------------
@@ -1365,10 +1444,11 @@ class FixFibreImplicit : public Fix {
         vi[k] = -v[3 * b.j + k];
         vj[k] = v[3 * b.i + k];
       }
-      const double ei = dot3(b.e, vi), ej = dot3(b.e, vj);
+      const double ei = dot3(b.e, vi), ej = dot3(b.e, vj), tr = b.s * b.c, rr = rot_w * b.rkm;
+      const double mi = dot3(b.em, vi), mj = dot3(b.em, vj);
       for (int k = 0; k < 3; k++) {
-        y[3 * b.i + k] += b.s * (ei * b.e[k] + b.c * (vi[k] - ei * b.e[k]));
-        y[3 * b.j + k] -= b.s * (ej * b.e[k] + b.c * (vj[k] - ej * b.e[k]));
+        y[3 * b.i + k] += b.s * ei * b.e[k] + tr * (vi[k] - ei * b.e[k]) + rr * (vi[k] - mi * b.em[k]);
+        y[3 * b.j + k] -= b.s * ej * b.e[k] + tr * (vj[k] - ej * b.e[k]) + rr * (vj[k] - mj * b.em[k]);
       }
     }
     for (int n : rest_joints) {
@@ -1487,6 +1567,8 @@ class FixFibreImplicit : public Fix {
         }
       }
     }
+    // the rotational friction's strain part, a force of the state, is extrapolated with them
+    if (rotfric) rotfric_rhs(fb, 1.0);
     reverse(fb);
   }
 
@@ -1526,7 +1608,8 @@ class FixFibreImplicit : public Fix {
     }
     forward(p.data());
     std::fill(q.begin(), q.end(), 0.0);
-    apply_bonded(p.data(), q.data(), pred_joints);
+    // (and the rotational friction's share of the BDF2 velocity, a2 rk P on d: weight a2 / (w dt))
+    apply_bonded(p.data(), q.data(), pred_joints, rotfric ? a2 / (w * dt) : 0.0);
     reverse(q.data());
     for (int i = 0; i < nlocal; i++) {
       const double *h = &hist[HW * (size_t) i];
@@ -1571,6 +1654,20 @@ class FixFibreImplicit : public Fix {
         a2 = w * w / (1.0 + w);
       } else
         w = 0.0;
+    }
+    rot_w = rotfric ? zdiag / (zeta * dt) : 0.0;
+    rot_extrap = rotfric && a2 > 0.0;
+    if (rot_extrap) {
+      // the last step's displacement on owned and ghost atoms (links())
+      w_extrap = w;
+      fibre_affine_rate(domain->h_rate, domain->h_inv, Mx);
+      hx.assign(n3 + 3, 0.0);
+      for (int i = 0; i < nlocal; i++) {
+        const double *h = &hist[HW * (size_t) i];
+        if (h[6] > 0.0)
+          for (int k = 0; k < 3; k++) hx[3 * i + k] = h[k];
+      }
+      forward(hx.data());
     }
     links();
     prepare_matrix(nall);

@@ -111,14 +111,17 @@ def test_implicit_step_on_two_ranks_follows_the_serial_run(tmp_path, newton, bou
     assert np.allclose(ba.iloc[:, 5], bb.iloc[:, 5], rtol=1e-9 if newton == 0 else 1e-3)
 
 
-def test_bdf2_on_two_ranks_follows_the_serial_run(tmp_path):
+@pytest.mark.parametrize("rotfric", ["plugin", "implicit"])
+def test_bdf2_on_two_ranks_follows_the_serial_run(tmp_path, rotfric):
     """BDF2's history (the last step's displacement and bonded forces, per atom) travels with its
     atoms between the ranks and through the set-ups at every output (chunks of 10 steps): from the
     settled packing, 40 steps at 1e-4 s with the burst of breaks at R_c = 300 um, the two-rank run
     ends where the serial one does to round-off, and the same joints break at the same checks.
     An atom that arrived without its history would take a step short by a third of its last one
-    (~1 um here)."""
-    args = ["couette", "--set", "run.duration=0.004 s", "--set", "run.output_interval=0.001 s",
+    (~1 um here). With the rotational friction in the linear system (implicit), its coefficients
+    and BDF2's extrapolated geometry come from ghost atoms too."""
+    args = ["couette", "--set", f"hydro.rotational_friction_fix={rotfric}",
+            "--set", "run.duration=0.004 s", "--set", "run.output_interval=0.001 s",
             "--set", "numerics.integrator=implicit", "--set", "numerics.implicit_scheme=bdf2",
             "--set", "run.timestep=1e-4 s", "--set", "numerics.implicit_tolerance=1e-10",
             "--set", "numerics.solve_error=off", "--set", "numerics.contact_newton=0",

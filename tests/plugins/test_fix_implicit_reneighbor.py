@@ -91,21 +91,22 @@ def test_the_shear_alone_triggers_the_rebuilds_that_the_pairs_need(tmp_path, fix
     assert 0.7 * expect <= asked <= 1.3 * expect + 1, asked
 
 
-# Run on each of two ranks: beads moved by the box alone (no forces: the motion is exactly
-# affine) in a long box split in x, where the tilted rank boundary brings beads towards the
-# owned ones at first order in the strain. After every step each rank checks LAMMPS' promise of
-# the ghost shell: every bead within (comm cutoff - skin) of an owned bead is there (owned or
-# ghost, at its minimum image).
+
+# Run on each of two ranks: beads moved by the box (no forces, or negligible ones: the motion is
+# affine) in a long box split in x, where the tilted rank boundary brings beads towards the owned
+# ones at first order in the strain. After every step each rank checks LAMMPS' promise of the
+# ghost shell: every bead within (comm cutoff - skin) of an owned bead is there (owned or ghost,
+# at its minimum image).
 _GHOST_PROBE = r"""
 import json, sys
 import numpy as np
 from fibrelammps._lammps import new_lammps
-data, so, out, comm, skin, cut, zeta, rate, dt, steps = sys.argv[1:11]
+data, out, comm, skin, zeta, rate, dt, steps = sys.argv[1:9]
+setup = sys.argv[9].split(";")
 skin, comm, steps = float(skin), float(comm), int(steps)
 L = new_lammps()
 for line in ["units lj", "atom_style molecular", "atom_modify map array", "boundary p p p", "newton on",
-             "processors 2 1 1", f"read_data {data}", f"plugin load {so}", f"pair_style zero {cut}",
-             "pair_coeff * *", f"neighbor {skin} bin", "neigh_modify every 1000000000 delay 0 check no",
+             "processors 2 1 1", *setup, f"neighbor {skin} bin", "neigh_modify every 1000000000 delay 0 check no",
              f"comm_modify cutoff {comm}", f"fix df all deform 1 xy erate {rate} remap x flip yes",
              f"fix drag all fibre/implicit {zeta} bend 0 tol 1e-12 reneighbor shear", f"timestep {dt}",
              "thermo 0"]:
@@ -124,56 +125,83 @@ for step in range(steps):
     nl, ng = L.extract_setting("nlocal"), L.extract_setting("nghost")
     tag = L.numpy.extract_atom("id", nelem=nl + ng).copy()
     x = L.numpy.extract_atom("x", nelem=nl + ng).copy()
+    # the copies (owned or ghost) of each bead on this rank, padded with NaN
+    order = np.argsort(tag, kind="stable")
+    first = np.searchsorted(tag[order], np.arange(1, len(X) + 1))
+    count = np.bincount(tag - 1, minlength=len(X))
+    copies = np.full((len(X), max(1, count.max()), 3), np.nan)
+    slot = np.arange(len(tag)) - first[tag[order] - 1]
+    copies[tag[order] - 1, slot] = x[order]
     for i in range(nl):
         d = X - x[i]
         lam = d @ Hinv.T
         d = (lam - np.round(lam)) @ H.T
         r = np.linalg.norm(d, axis=1)
-        for k in np.flatnonzero((r < need) & (np.arange(len(X)) + 1 != tag[i])):
-            checked += 1
-            copies = x[tag == k + 1]
-            if not (np.linalg.norm(copies - (x[i] + d[k]), axis=1) < 1e-9).any():
-                missing += 1
+        ks = np.flatnonzero((r < need) & (np.arange(len(X)) + 1 != tag[i]))
+        checked += len(ks)
+        # the bead at its minimum image from the owned one: some copy there
+        gap = np.linalg.norm(copies[ks] - (x[i] + d[ks])[:, None, :], axis=2)
+        missing += int(np.sum(~np.any(gap < 1e-9, axis=1)))
 asked = L.extract_fix("drag", 0, 1, 4)
 L.close()
 with open(f"{out}.{rank}.json", "w") as f:
-    json.dump(dict(missing=missing, checked=checked, asked=asked, tilt_max=max(map(abs, tilts)),
-                   tilt_min=min(tilts), tilt_last=tilts[-1]), f)
+    json.dump(dict(missing=missing, checked=checked, asked=asked, tilt_max=max(map(abs, tilts))), f)
 """
 
+# the contact style's lengths (mm): its ghost shell reaches beyond its list by a bond and a skin
+D_C, DCUT_C, LMAX_C = 0.019, 0.0475, 0.12
 
-def test_the_ghost_shell_holds_between_the_rebuilds_of_a_sheared_box(tmp_path, fix_so):
-    """The rebuild criterion must keep LAMMPS' ghost shell, not only the pair lists: the
-    contact style needs the bonded partners of ghosts up to the comm cutoff less a skin, which
-    reaches beyond its list. A tilted boundary between the ranks approaches the beads beyond it
-    by up to half the comm cutoff per unit strain (at a tilt of one box height), so a criterion
-    that bounds only the pairs within the list's reach lets beads within (comm cutoff - skin) of
-    an owned bead be absent. The case of the crashed R_c 200 um ramp run at t = 7.8 s."""
+
+@pytest.mark.parametrize("shell", ["user", "contact"])
+def test_the_ghost_shell_holds_between_the_rebuilds_of_a_sheared_box(tmp_path, fix_so, shell):
+    """The rebuilds must keep LAMMPS' ghost shell, not only the pair lists. A rank boundary that
+    the shear tilts approaches the beads beyond it by up to half the shell per unit strain (at a
+    tilt of one box height), which the criterion must bound like any pair:
+    - user: a comm cutoff beyond the list's reach (pair_style zero): the fix's reach must cover
+      the shell less a skin (with the list's reach alone, 9 beads went missing here);
+    - contact: pair_style fibre/contact (single beads: sphere pieces) at its own smallest comm
+      cutoff, 3 l_max + d_cut + 2 skin, with the rebuilds it asks for (its list reaches 4 l_max +
+      d_cut + skin, beyond the shell less a skin, so here the list's reach bounds the shell: ~40
+      rebuilds in 3 strain units). What the second skin is for (a ghost's bonded partner, which the
+      R_c 200 um ramp run of the paper cell lost at t = 7.8 s with one) needs chains, not checked
+      here: the style refuses a smaller comm cutoff at init."""
     import json
     import subprocess
     import sys
     from pathlib import Path
+
+    from fibrelammps.plugins import build_plugin
 
     mpirun = Path(sys.executable).parent / "mpirun"
     if not mpirun.exists():
         pytest.skip("no mpirun next to the Python executable")
     rng = np.random.default_rng(5)
     # a box three heights long: its tilt runs to 1.5 heights before each flip
-    box = (3.0, 1.0, 0.6, 0.9)
-    X = rng.uniform(0.0, 1.0, (700, 3)) @ np.array([[box[0], box[3], 0.0], [0.0, box[1], 0.0], [0.0, 0.0, box[2]]]).T
+    box = (3.0, 1.0, 1.0, 0.9)
+    X = rng.uniform(0.0, 1.0, (900, 3)) @ np.array([[box[0], box[3], 0.0], [0.0, box[1], 0.0], [0.0, 0.0, box[2]]]).T
     data = tmp_path / "beads.data"
     _data(data, X, box)
-    comm = CUT + SKIN + 0.15  # the contact style's shell: beyond its list by more than a bond
+    if shell == "user":
+        comm = CUT + SKIN + 0.15  # beyond the list by more than a bond
+        setup = [f"read_data {data}", f"plugin load {fix_so}", f"pair_style zero {CUT}", "pair_coeff * *"]
+    else:
+        text = data.read_text() + "\nSeg\n\n" + "\n".join(f"{k + 1} 0" for k in range(len(X))) + "\n"
+        data.write_text(text)  # single beads (i_seg 0): sphere pieces
+        comm = 3 * LMAX_C + DCUT_C + 2 * SKIN + 1e-9  # the style's smallest
+        setup = ["fix segflags all property/atom i_seg ghost yes", f"read_data {data} fix segflags NULL Seg",
+                 f"plugin load {fix_so}", f"plugin load {build_plugin('pair_fibre_contact')}",
+                 f"pair_style fibre/contact 1e-6 2 {D_C} 0 {DCUT_C} {LMAX_C}", "pair_coeff * *"]
     steps, dt, rate = 300, 1e-3, 10.0  # 0.01 strain per step, 3 strain units, two flips
     script = tmp_path / "probe.py"
     script.write_text(_GHOST_PROBE)
     out = tmp_path / "probe"
-    proc = subprocess.run([str(mpirun), "-np", "2", sys.executable, str(script), str(data), str(fix_so), str(out),
-                           str(comm), str(SKIN), str(CUT), str(ZETA), str(rate), str(dt), str(steps)],
+    proc = subprocess.run([str(mpirun), "-np", "2", sys.executable, str(script), str(data), str(out), repr(comm),
+                           str(SKIN), str(ZETA), str(rate), str(dt), str(steps), ";".join(setup)],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert all(Path(f"{out}.{r}.json").exists() for r in (0, 1)), proc.stdout[-3000:] + proc.stderr[-3000:]
     res = [json.loads(Path(f"{out}.{r}.json").read_text()) for r in (0, 1)]
-    print(res)
+    print(shell, res)
     assert all(r["tilt_max"] > 1.2 for r in res)  # through the large tilts, and flipped
     assert sum(r["checked"] for r in res) > 10000
     # rebuilds rare: the hard regime (every step would keep the shell trivially)

@@ -112,8 +112,11 @@ def test_bdf2_follows_a_buckling_fibre_where_euler_falls_behind(tmp_path):
     peak = {}
     for name, over in [("explicit", dict(numerics__max_bond_strain=matched, numerics__integrator="explicit")),
                        ("bdf2", dict(run__timestep="4.8e-4 s", numerics__implicit_scheme="bdf2", **IMPLICIT)),
-                       ("euler", dict(run__timestep="4.8e-4 s", numerics__implicit_scheme="euler", **IMPLICIT))]:
-        sim, out, summary = run_sim(make_cfg("single-fibre", **base, **over), tmp_path / name, topology=topo)
+                       ("euler", dict(run__timestep="4.8e-4 s", numerics__implicit_scheme="euler", **IMPLICIT)),
+                       # the rotational friction in the linear system: the same buckle (measured -0.36 %)
+                       ("bdf2-rotfric", dict(run__timestep="4.8e-4 s", numerics__implicit_scheme="bdf2",
+                                             hydro__rotational_friction_fix="implicit", **IMPLICIT))]:
+        sim, out, summary = run_sim(make_cfg("single-fibre", **{**base, **over}), tmp_path / name, topology=topo)
         if name == "bdf2":  # every step but the run's first (the outputs' set-ups keep its history)
             assert summary["implicit_solver"]["bdf2_steps"] == summary["implicit_solver"]["steps"] - 1
         pos = read_dump(out / "traj.lammpsdump").positions()
@@ -123,7 +126,7 @@ def test_bdf2_follows_a_buckling_fibre_where_euler_falls_behind(tmp_path):
     assert sim.model.bonds.k == pytest.approx(k_implicit)
     err = {k: v / peak["explicit"] - 1 for k, v in peak.items()}
     assert peak["explicit"] > 0.05  # it buckled (from 2e-3 rad)
-    assert abs(err["bdf2"]) < 0.01 and err["euler"] < -0.04, err
+    assert abs(err["bdf2"]) < 0.01 and abs(err["bdf2-rotfric"]) < 0.01 and err["euler"] < -0.04, err
 
 
 @pytest.mark.parametrize("dt", ["1e-4 s", "1e-3 s"])
@@ -172,11 +175,13 @@ def test_tension_at_45_degrees_is_the_drag_sum(tmp_path, n_seg, G, dt):
     assert tension == pytest.approx(expected, rel=0.03)
 
 
+@pytest.mark.parametrize("rotfric", ["plugin", "implicit"])
 @pytest.mark.parametrize("n_seg,G,dt", [(12, 40.0, "1e-4 s"), (12, 40.0, "5e-4 s"), (5, 30.0, "1e-3 s")])
-def test_jeffery_period(tmp_path, n_seg, G, dt):
+def test_jeffery_period(tmp_path, n_seg, G, dt, rotfric):
+    """The rotational friction explicit (fix fibre/rotfric) or in the step's matrix (rotfric yes)."""
     T = jeffery_period(n_seg, 0.1, 0.019, G)
     cfg = make_cfg("single-fibre", fibres__length=f"{0.1 * n_seg:.1f} mm", flow__shear_rate=f"{G} 1/s",
-                   fibres__initial_angle="90 deg", hydro__rotational_friction_fix="plugin", run__timestep=dt,
+                   fibres__initial_angle="90 deg", hydro__rotational_friction_fix=rotfric, run__timestep=dt,
                    run__duration=f"{0.56 * T} s", run__output_interval=f"{T / 200} s", **IMPLICIT)
     sim, out, _ = run_sim(cfg, tmp_path / "jeff")
     d = read_dump(out / "traj.lammpsdump")
