@@ -61,7 +61,10 @@ text = text.replace("read_data       topology.data", (pre + "\n" if pre else "")
 text = re.sub(r"^dump.*$", "", text, flags=re.M)
 if fix_extra:
     text = text.replace(" reneighbor shear", " " + fix_extra + " reneighbor shear")
-text = re.sub(r"^run .*$", "thermo_style custom step f_drag[2]%s\nthermo %d\nrun 4\nrun %d" % (" f_drag[10]" if work.name.startswith("new") else "", steps, steps), text, count=1, flags=re.M)
+# (this checkout's fix also reports its wall time by part, [14]-[18])
+new = work.name.startswith("new")
+cols = " f_drag[10]" + "".join(f" f_drag[{k}]" for k in range(14, 19)) if new else ""
+text = re.sub(r"^run .*$", "thermo_style custom step f_drag[2]%s\nthermo %d\nrun 4\nrun %d" % (cols, steps, steps), text, count=1, flags=re.M)
 (work / "in.m").write_text(text)
 '''
 
@@ -106,6 +109,10 @@ def state_from_checkpoint(run_dir: Path, work: Path) -> Path:
     return work / "sheared.data"
 
 
+FIX_PARTS = ["assembly", "right-hand side", "CG solve", "contact iterations", "of these: communication"]
+LAMMPS_PARTS = ["Pair", "Bond", "Neigh", "Comm", "Output", "Modify", "Other"]
+
+
 def time_variant(tree: Path, work: Path, dt: float, steps: int, ranks: int, over: dict, fix_extra: str,
                  state: Path, pre: str = "", extra_env: dict | None = None) -> tuple[float, float, float]:
     """ms per step, mean CG iterations and the largest displacement of a bead relative to the flow
@@ -123,8 +130,20 @@ def time_variant(tree: Path, work: Path, dt: float, steps: int, ranks: int, over
     subprocess.run(cmd, cwd=work, check=True, env=env)
     log = (work / "log.m").read_text()
     loop = float(re.findall(r"Loop time of ([0-9.]+) on", log)[-1])
-    last = log.split("Loop time")[-2].strip().split("\n")[-1].split()
-    return 1e3 * loop / steps, float(last[1]), 1e3 * float(last[2]) if len(last) > 2 else float("nan")
+    blocks = log.split("Loop time")
+    last = blocks[-2].strip().split("\n")[-1].split()
+    parts = {}
+    if len(last) > 3:
+        # the fix's parts over the timed steps: its cumulative timers less those after the warm-up
+        warm = blocks[-3].strip().split("\n")[-1].split()
+        for k, name in enumerate(FIX_PARTS):
+            parts[name] = 1e3 * (float(last[3 + k]) - float(warm[3 + k])) / steps
+    # LAMMPS' own breakdown of the timed run (its average over the ranks), ms per step
+    for name in LAMMPS_PARTS:
+        m = re.findall(rf"^{name}\s*\|\s*[0-9.e+-]+\s*\|\s*([0-9.e+-]+)\s*\|", blocks[-1], flags=re.M)
+        if m:
+            parts[name] = 1e3 * float(m[0]) / steps
+    return 1e3 * loop / steps, float(last[1]), 1e3 * float(last[2]) if len(last) > 2 else float("nan"), parts
 
 
 def main(argv=None):
@@ -137,6 +156,9 @@ def main(argv=None):
     ap.add_argument("--dt", type=float, nargs="+", default=[2.4e-4, 4.8e-4])
     ap.add_argument("--ranks", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also a table of where each variant of this checkout spends its step (LAMMPS' timers and "
+                         "fix fibre/implicit's own)")
     ap.add_argument("--repeat", type=int, default=1,
                     help="run every variant this many times, interleaved (the table gives the fastest and the "
                          "spread: this machine's wall times vary by ~15 %% from run to run)")
@@ -180,7 +202,8 @@ def main(argv=None):
                         ms0, dt0 = ms, dt
                     # per simulated second when comparing within this checkout (dt varies)
                     up = ms0 / ms if old else (ms0 / dt0) / (ms / dt)
-                    rows.append((ranks, dt, label, ms, spread, it, disp, up))
+                    best = min(rs, key=lambda r: r[0])
+                    rows.append((ranks, dt, label, ms, spread, it, disp, up, best[3]))
     finally:
         if old:
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(old)], capture_output=True)
@@ -192,14 +215,26 @@ def main(argv=None):
     print("| ranks | dt (s) | engine | ms/step | h for 150 s | CG iterations/step | largest step (um) | speed-up vs "
           + ref + (" (per step)" if old else " (per simulated s)") + " |")
     print("|---|---|---|---|---|---|---|---|")
-    for ranks, dt, label, ms, spread, it, disp, up in rows:
+    for ranks, dt, label, ms, spread, it, disp, up, _ in rows:
         ms_txt = f"{ms:.1f} (+{spread:.1f})" if args.repeat > 1 else f"{ms:.1f}"
         print(f"| {ranks} | {dt:.3g} | {label} | {ms_txt} | {ms * 1e-3 * 150.0 / dt / 3600:.1f} | {it:.1f} | {disp:.2f} "
               f"| {up:.2f} |")
+    if args.breakdown:
+        names = LAMMPS_PARTS + FIX_PARTS
+        print("\nWhere the step goes (ms per step, the fastest round; LAMMPS' timers averaged over the ranks, then "
+              "fix fibre/implicit's parts of its Modify share, the mean over the ranks):\n")
+        print("| ranks | dt (s) | engine | ms/step | " + " | ".join(names) + " |")
+        print("|---|---|---|---|" + "---|" * len(names))
+        for ranks, dt, label, ms, _, _, _, _, parts in rows:
+            if parts.get("assembly") is None:
+                continue
+            print(f"| {ranks} | {dt:.3g} | {label} | {ms:.1f} | "
+                  + " | ".join(f"{parts[n]:.1f}" if n in parts else "-" for n in names) + " |")
     source = f"--checkpoint {args.checkpoint}" if args.checkpoint else "--state sheared.data"
     print(f"\nCommand: python benchmarks/engine_levers.py {source} --compare {args.compare} "
           f"--levers {' '.join(args.levers)} --dt {' '.join(f'{d:g}' for d in args.dt)} "
-          f"--ranks {' '.join(map(str, args.ranks))} --steps {args.steps} --repeat {args.repeat}")
+          f"--ranks {' '.join(map(str, args.ranks))} --steps {args.steps} --repeat {args.repeat}"
+          + (" --breakdown" if args.breakdown else ""))
 
 
 if __name__ == "__main__":

@@ -76,7 +76,10 @@
 // [3] largest iterations, [4] relative residual of the last step, [5] re-neighbourings
 // this fix asked for, [6] steps solved, [7] iterations summed over them, [8] contact (Newton)
 // iterations summed, [9] steps that took any (since the fix was defined), ..., [13] steps taken
-// by BDF2.
+// by BDF2, [14]-[18] wall seconds of this fix since it was defined, the mean over the ranks:
+// [14] assembly (links, diagonal blocks, the chains' factors), [15] the right-hand side, [16]
+// the first CG solve, [17] the contact (Newton) iterations, each with its CG solves, [18] of
+// [14]-[17], the communication of vectors (forward and reverse; on one rank: periodic images).
 //
 // Contact iterations (contacts N E): Newton on the exponential contact law within the step,
 // see newton_contacts() and the README.
@@ -233,7 +236,7 @@ class FixFibreImplicit : public Fix {
     }
     time_integrate = 1;
     vector_flag = 1;
-    size_vector = 13;
+    size_vector = 18;
     if (shear_check) {
       force_reneighbor = 1;
       next_reneighbor = -1;
@@ -565,6 +568,12 @@ class FixFibreImplicit : public Fix {
     if (n == 8) return (double) newton_steps;
     if (n == 12) return (double) bdf2_steps;
     double all = 0.0;
+    if (n >= 13 && n <= 17) {
+      // [14]-[18]: wall seconds by part, the mean over the ranks (collective)
+      const double mine = n == 13 ? t_prep : n == 14 ? t_rhs : n == 15 ? t_cg : n == 16 ? t_newton : t_comm;
+      MPI_Allreduce(&mine, &all, 1, MPI_DOUBLE, MPI_SUM, world);
+      return all / comm->nprocs;
+    }
     if (n == 10) {
       // [10]: the longest bond past l_max that the contact style met or guard_bonds() saw
       // since the last read of [10] (0: none; collective, the read resets it)
@@ -713,6 +722,7 @@ class FixFibreImplicit : public Fix {
   bool rotfric = false;
   int irotc = -1;
   double rot_w = 0.0;
+  double t_prep = 0.0, t_rhs = 0.0, t_cg = 0.0, t_newton = 0.0, t_comm = 0.0;    // wall s, this rank
   bool rot_extrap = false;    // BDF2: the friction's geometry extrapolated by w_extrap, from hx (delta_n)
   double w_extrap = 0.0, Mx[3][3];
   std::vector<double> hx;
@@ -1008,15 +1018,19 @@ class FixFibreImplicit : public Fix {
 
   void reverse(double *v)
   {
+    const double t0 = MPI_Wtime();
     cvec = v;
     comm_mode = COMM_VEC;
     comm->reverse_comm(this, 3);
+    t_comm += MPI_Wtime() - t0;
   }
 
   void forward(double *v)
   {
+    const double t0 = MPI_Wtime();
     cvec = v;
     comm->forward_comm(this, 3);
+    t_comm += MPI_Wtime() - t0;
   }
 
   double sum_all(double s) const
@@ -1655,6 +1669,7 @@ class FixFibreImplicit : public Fix {
       } else
         w = 0.0;
     }
+    const double t_start = MPI_Wtime();
     rot_w = rotfric ? zdiag / (zeta * dt) : 0.0;
     rot_extrap = rotfric && a2 > 0.0;
     if (rot_extrap) {
@@ -1671,6 +1686,8 @@ class FixFibreImplicit : public Fix {
     }
     links();
     prepare_matrix(nall);
+    const double t_prepared = MPI_Wtime();
+    t_prep += t_prepared - t_start;
 
     // right-hand side b = dt F - dt^2 J u (in r; r is zero here)
     // (BDF2 linearises the bonded forces about the extrapolated state, which moved with the
@@ -1692,6 +1709,8 @@ class FixFibreImplicit : public Fix {
     }
 
     const double bnorm = sqrt(dot_local(r.data(), r.data()));
+    double t_mark = MPI_Wtime();
+    t_rhs += t_mark - t_prepared;
     int it = 0, newton = 0;
     double res = 0.0;
     if (bnorm > 0.0) {
@@ -1704,7 +1723,10 @@ class FixFibreImplicit : public Fix {
         for (int i = nlocal; i < nall; i++) sol[3 * i] = sol[3 * i + 1] = sol[3 * i + 2] = 0.0;
       }
       it = pcg(bnorm, res, tol);
+      t_cg += MPI_Wtime() - t_mark;
+      t_mark = MPI_Wtime();
       if (jac && newton_max > 0) it += newton_contacts(bnorm, res, newton);
+      t_newton += MPI_Wtime() - t_mark;
     }
     // remember the displacement by atom ID for the next step's start
     prev_tag.resize(nlocal);
