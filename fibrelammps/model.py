@@ -160,6 +160,15 @@ def build_model(cfg: Config, extra_limits: dict | None = None, tension_beads: in
     if rot and v["hydro.rotational_friction_fix"] == "implicit" and v["numerics.integrator"] != "implicit":
         raise ConfigError("hydro.rotational_friction_fix: 'implicit' is part of the implicit step; with "
                           "numerics.integrator = 'explicit' use 'plugin' or 'python'")
+    if rot and v["hydro.rotational_friction_fix"] != "implicit":
+        # the explicit couples are found by Jacobi sweeps that contract by 2 c_b / (zeta l^2) per
+        # sweep, largest on a fragment of one segment (c_b = 2 c_r): from 1 on they diverge
+        kappa = 4.0 * rot.c_r / (drag.zeta * l * l)
+        if kappa >= 1.0:
+            raise ConfigError(
+                f"hydro.rotational_friction_fix: segments of {l * 1e3:g} um at D = {D * 1e3:g} um make the explicit "
+                f"couples diverge (kappa = {kappa:.2f} >= 1 on a one-segment fragment); use 'implicit' (with "
+                "numerics.integrator = 'implicit') or longer fibres.segment_length")
 
     zeta = drag.zeta
     safety = v["numerics.safety"]

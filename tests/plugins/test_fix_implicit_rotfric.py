@@ -49,7 +49,9 @@ def _time_between(phi0, phi1, kappa):
     return (th[0] - th[1]) / w
 
 
-def _run(tmp_path, so, kappa, dt, steps, scheme, phi0=math.radians(80.0), extra=()):
+def _run(tmp_path, so, kappa, dt, steps, scheme, phi0=math.radians(80.0), extra=(), explicit_fix=None):
+    """The dumbbell's angle from the flow and its length at the end; ``explicit_fix``: the path of
+    fix fibre/rotfric's plugin, which then carries the friction instead of rotfric yes."""
     c = 0.5 * kappa * ZETA * L * L
     data = tmp_path / f"db-{scheme}-{dt:.3g}-{kappa}.data"
     x0 = np.array([0.5, 0.5, 0.5])
@@ -66,7 +68,9 @@ def _run(tmp_path, so, kappa, dt, steps, scheme, phi0=math.radians(80.0), extra=
                  f"plugin load {so}", "bond_style harmonic", f"bond_coeff 1 1.0e7 {L}", "pair_style zero 0.2",
                  "pair_coeff * *", "neighbor 0.1 bin", "neigh_modify every 1 delay 0 check yes",
                  f"fix flow all deform 1 xy erate {G} remap x flip yes",
-                 f"fix drag all fibre/implicit {ZETA} bend 0 tol 1e-12 scheme {scheme} rotfric yes", *extra,
+                 *([f"plugin load {explicit_fix}", f"fix rf all fibre/rotfric {ZETA}"] if explicit_fix else []),
+                 f"fix drag all fibre/implicit {ZETA} bend 0 tol 1e-12 scheme {scheme}"
+                 + ("" if explicit_fix else " rotfric yes"), *extra,
                  f"timestep {dt!r}", "thermo 0"]:
         lmp.command(line)
     lmp.command(f"run {steps}")
@@ -104,6 +108,12 @@ def test_a_dumbbell_turns_at_the_closed_form_rate(tmp_path, fix_so, kappa):
     for n in (1600, 3200):
         assert 1.7 < err["euler", n] / err["euler", 2 * n] < 2.3, err
         assert err["bdf2", n] / err["bdf2", 2 * n] > 3.2, err
+    if kappa > 1.0:
+        # the explicit couples' Jacobi sweeps contract by kappa: past 1 they diverge (measured 65 deg)
+        from fibrelammps.plugins import build_plugin
+
+        phi, _ = _run(tmp_path, fix_so, kappa, t_end / 1600, 1600, "bdf2", explicit_fix=build_plugin("fix_fibre_rotfric"))
+        assert abs(phi - exact) > math.radians(10.0), math.degrees(phi - exact)
 
 
 def test_with_fix_fibre_rotfric_it_would_count_twice(tmp_path, fix_so):
@@ -111,4 +121,4 @@ def test_with_fix_fibre_rotfric_it_would_count_twice(tmp_path, fix_so):
 
     with pytest.raises(Exception, match="twice"):
         _run(tmp_path, fix_so, 0.3, 1e-3, 1, "euler",
-             extra=(f"plugin load {build_plugin('fix_fibre_rotfric')}", f"fix rf all fibre/rotfric {ZETA}"))
+             extra=(f"plugin load {build_plugin('fix_fibre_rotfric')}", f"fix rf2 all fibre/rotfric {ZETA}"))

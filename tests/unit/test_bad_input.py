@@ -29,6 +29,8 @@ CASES = [
     ("fraction above one", ["run", "--set", "fibres.weight_fraction=1.5"], "fibres.weight_fraction", {}),
     ("fraction with a length unit", ["run", "--set", "fibres.weight_fraction=30 mm"], "fibres.weight_fraction", {}),
     ("unknown choice", ["run", "--set", "breakage.model=sometimes"], "breakage.model", {}),
+    ("explicit friction, short segments", ["run", "--set", "fibres.segment_length=20 um"],
+     "hydro.rotational_friction_fix", {}),
     ("implicit friction, explicit step", ["run", "--set", "hydro.rotational_friction_fix=implicit", "--set",
                                           "numerics.integrator=explicit"], "hydro.rotational_friction_fix", {}),
     ("min radius above max radius", ["run", "--set", "breakage.model=probabilistic", "--set",
