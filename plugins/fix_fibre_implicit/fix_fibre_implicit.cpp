@@ -895,7 +895,7 @@ class FixFibreImplicit : public Fix {
     }
   }
 
-  // a bond's stiffness s [(1 - c) e e^T + c I] and its rotational friction rot_w rk (I - e e^T):
+  // a bond's stiffness s [(1 - c) e e^T + c I] and its rotational friction rot_w rkm (I - em em^T):
   // its (i, i) and (j, j) blocks; (i, j) is minus it
   void bond_matrix(const BondLink &b, double *m) const
   {
