@@ -163,6 +163,12 @@ class FixFibreImplicit : public Fix {
     if (kbend < 0.0) error->all(FLERR, "fix fibre/implicit: bend K must be >= 0");
     for (int iarg = 6; iarg < narg; iarg += 2) {
       if (iarg + 1 >= narg) error->all(FLERR, "fix fibre/implicit: keyword {} needs a value", arg[iarg]);
+      // a keyword of two values: 0 for a, 1 for b
+      auto pick = [&](const char *a, const char *b) {
+        if (strcmp(arg[iarg + 1], a) == 0) return 0;
+        if (strcmp(arg[iarg + 1], b) != 0) error->all(FLERR, "fix fibre/implicit: {} must be {} or {}", arg[iarg], a, b);
+        return 1;
+      };
       if (strcmp(arg[iarg], "tol") == 0) {
         tol = utils::numeric(FLERR, arg[iarg + 1], false, lmp);
         if (tol <= 0.0 || tol >= 1.0) error->all(FLERR, "fix fibre/implicit: tol must be in (0, 1)");
@@ -190,46 +196,21 @@ class FixFibreImplicit : public Fix {
         if (newton_tol <= 0.0) error->all(FLERR, "fix fibre/implicit: contacts E must be > 0");
         iarg++;
       } else if (strcmp(arg[iarg], "precondition") == 0) {
-        if (strcmp(arg[iarg + 1], "sgs") == 0)
-          sweep = true;
-        else if (strcmp(arg[iarg + 1], "jacobi") == 0)
-          sweep = false;
-        else
-          error->all(FLERR, "fix fibre/implicit: precondition must be sgs or jacobi");
+        sweep = pick("sgs", "jacobi") == 0;
       } else if (strcmp(arg[iarg], "stretch") == 0) {
         // stretch retry: a bond past l_max (met by the contact style, or seen by this fix at a
         // step's end, after which it stands still) is recorded (vector [11]) for the driver,
         // which runs the step again in sub-steps; error: the style stops
-        if (strcmp(arg[iarg + 1], "retry") == 0)
-          stretch_retry = true;
-        else if (strcmp(arg[iarg + 1], "error") == 0)
-          stretch_retry = false;
-        else
-          error->all(FLERR, "fix fibre/implicit: stretch must be retry or error");
+        stretch_retry = pick("retry", "error") == 0;
       } else if (strcmp(arg[iarg], "reneighbor") == 0) {
-        if (strcmp(arg[iarg + 1], "shear") == 0)
-          shear_check = true;
-        else if (strcmp(arg[iarg + 1], "lammps") == 0)
-          shear_check = false;
-        else
-          error->all(FLERR, "fix fibre/implicit: reneighbor must be shear or lammps");
+        shear_check = pick("shear", "lammps") == 0;
       } else if (strcmp(arg[iarg], "scheme") == 0) {
         // scheme bdf2: the two-step backward differentiation formula, second order (README)
-        if (strcmp(arg[iarg + 1], "bdf2") == 0)
-          bdf2 = true;
-        else if (strcmp(arg[iarg + 1], "euler") == 0)
-          bdf2 = false;
-        else
-          error->all(FLERR, "fix fibre/implicit: scheme must be euler or bdf2");
+        bdf2 = pick("euler", "bdf2") == 1;
       } else if (strcmp(arg[iarg], "rotfric") == 0) {
         // rotfric yes: the rotational bead friction (paper eq. 8; fix fibre/rotfric's physics)
         // as a drag on each bond's rotation in the step's linear system (rotfric_rhs())
-        if (strcmp(arg[iarg + 1], "yes") == 0)
-          rotfric = true;
-        else if (strcmp(arg[iarg + 1], "no") == 0)
-          rotfric = false;
-        else
-          error->all(FLERR, "fix fibre/implicit: rotfric must be yes or no");
+        rotfric = pick("yes", "no") == 0;
       } else
         error->all(FLERR, "Illegal fix fibre/implicit keyword {}: tol, error, maxiter, contacts, precondition, "
                    "stretch, reneighbor, scheme or rotfric", arg[iarg]);
@@ -751,19 +732,23 @@ class FixFibreImplicit : public Fix {
         b.s = 2.0 * bond_k[type];
         b.c = len > bond_r0[type] ? 1.0 - bond_r0[type] / len : 0.0;
         // the lower-tag atom carries the bond's coefficient (as for fix fibre/rotfric)
-        const double cb = rotfric ? atom->dvector[irotc][atom->tag[b.i] < atom->tag[b.j] ? b.i : b.j] : 0.0;
-        b.rk = cb / (len * len);
-        // BDF2 takes the friction's geometry at the extrapolated state, d + w (d_n - d_n-1),
-        // d_n - d_n-1 = dt M d + (delta_n,i - delta_n,j) + O(dt^2) (at x_n it would be first order)
-        double dm[3] = {d[0], d[1], d[2]};
-        if (rot_extrap) {
-          double md[3];
-          fibre_affine_apply(Mx, d, md);
-          for (int k = 0; k < 3; k++) dm[k] += w_extrap * (update->dt * md[k] + hx[3 * b.i + k] - hx[3 * b.j + k]);
+        b.rk = b.rkm = 0.0;
+        for (int k = 0; k < 3; k++) b.em[k] = b.e[k];
+        if (rotfric) {
+          const double cb = atom->dvector[irotc][atom->tag[b.i] < atom->tag[b.j] ? b.i : b.j];
+          b.rk = b.rkm = cb / (len * len);
+          if (rot_extrap) {
+            // BDF2 takes the friction's geometry at the extrapolated state, d + w (d_n - d_n-1),
+            // d_n - d_n-1 = dt M d + (delta_n,i - delta_n,j) + O(dt^2) (at x_n: first order)
+            double md[3], dm[3];
+            fibre_affine_apply(Mx, d, md);
+            for (int k = 0; k < 3; k++)
+              dm[k] = d[k] + w_extrap * (update->dt * md[k] + hx[3 * b.i + k] - hx[3 * b.j + k]);
+            const double lm = sqrt(dot3(dm, dm));
+            for (int k = 0; k < 3; k++) b.em[k] = dm[k] / lm;
+            b.rkm = cb / (lm * lm);
+          }
         }
-        const double lm = sqrt(dot3(dm, dm));
-        for (int k = 0; k < 3; k++) b.em[k] = dm[k] / lm;
-        b.rkm = cb / (lm * lm);
         bonds.push_back(b);
       }
     }
@@ -793,14 +778,25 @@ class FixFibreImplicit : public Fix {
   }
 
   // the responses of one link to the relative displacements it sees (y += J v, scattered)
-  // (rw: the rotational friction's weight; 0 for the stiffness alone)
+  // a bond's block applied to d, out = M d (bond_matrix()'s M; rw: the rotational friction's
+  // weight, 0 for the stiffness alone)
+  static void bond_block(const BondLink &b, const double *d, double rw, double *out)
+  {
+    const double ed = dot3(b.e, d), tr = b.s * b.c;
+    for (int k = 0; k < 3; k++) out[k] = b.s * ed * b.e[k] + tr * (d[k] - ed * b.e[k]);
+    const double rr = rw * b.rkm;
+    if (rr == 0.0) return;
+    const double emd = dot3(b.em, d);
+    for (int k = 0; k < 3; k++) out[k] += rr * (d[k] - emd * b.em[k]);
+  }
+
   static void bond_response(const BondLink &b, const double *d, double *y, double rw)
   {
-    const double ed = dot3(b.e, d), tr = b.s * b.c, rr = rw * b.rkm, emd = dot3(b.em, d);
+    double f[3];
+    bond_block(b, d, rw, f);
     for (int k = 0; k < 3; k++) {
-      double f = b.s * ed * b.e[k] + tr * (d[k] - ed * b.e[k]) + rr * (d[k] - emd * b.em[k]);
-      y[3 * b.i + k] += f;
-      y[3 * b.j + k] -= f;
+      y[3 * b.i + k] += f[k];
+      y[3 * b.j + k] -= f[k];
     }
   }
 
@@ -1458,11 +1454,12 @@ class FixFibreImplicit : public Fix {
         vi[k] = -v[3 * b.j + k];
         vj[k] = v[3 * b.i + k];
       }
-      const double ei = dot3(b.e, vi), ej = dot3(b.e, vj), tr = b.s * b.c, rr = rot_w * b.rkm;
-      const double mi = dot3(b.em, vi), mj = dot3(b.em, vj);
+      double fi[3], fj[3];
+      bond_block(b, vi, rot_w, fi);
+      bond_block(b, vj, rot_w, fj);
       for (int k = 0; k < 3; k++) {
-        y[3 * b.i + k] += b.s * ei * b.e[k] + tr * (vi[k] - ei * b.e[k]) + rr * (vi[k] - mi * b.em[k]);
-        y[3 * b.j + k] -= b.s * ej * b.e[k] + tr * (vj[k] - ej * b.e[k]) + rr * (vj[k] - mj * b.em[k]);
+        y[3 * b.i + k] += fi[k];
+        y[3 * b.j + k] -= fj[k];
       }
     }
     for (int n : rest_joints) {

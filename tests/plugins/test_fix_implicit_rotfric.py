@@ -31,22 +31,28 @@ def fix_so():
     return build_plugin("fix_fibre_implicit")
 
 
+def _orbit(kappa):
+    """The closed form: tan(phi) = s tan(theta), theta = theta0 - w t, with s = sqrt(a / (1 + a)),
+    w = sqrt(a (1 + a)) G / (1 + kappa), a = kappa / 2. Returns s, w."""
+    a = kappa / 2.0
+    return math.sqrt(a / (1.0 + a)), math.sqrt(a * (1.0 + a)) * G / (1.0 + kappa)
+
+
+def _theta(phi, s):
+    """theta of phi, in phi's quadrant (tan(theta) = tan(phi) / s): followed through tan's branches."""
+    return math.atan2(math.sin(phi), s * math.cos(phi))
+
+
 def _phi_exact(phi0, kappa, t):
-    """The closed form: tan(phi) = sqrt(a / (1 + a)) tan(theta0 - sqrt(a (1 + a)) A t), a = kappa/2,
-    A = G / (1 + kappa), followed continuously through the branches of tan."""
-    a, A = kappa / 2.0, G / (1.0 + kappa)
-    s, w = math.sqrt(a / (1.0 + a)), math.sqrt(a * (1.0 + a)) * A
-    theta0 = math.atan2(math.sin(phi0), s * math.cos(phi0))  # tan(theta0) = tan(phi0) / s, same quadrant
-    theta = theta0 - w * np.asarray(t)
+    s, w = _orbit(kappa)
+    theta = _theta(phi0, s) - w * np.asarray(t)
     return np.arctan2(s * np.sin(theta), np.cos(theta))
 
 
 def _time_between(phi0, phi1, kappa):
     """The closed form's time from phi0 down to phi1 (within one half-turn)."""
-    a, A = kappa / 2.0, G / (1.0 + kappa)
-    s, w = math.sqrt(a / (1.0 + a)), math.sqrt(a * (1.0 + a)) * A
-    th = [math.atan2(math.sin(p), s * math.cos(p)) for p in (phi0, phi1)]
-    return (th[0] - th[1]) / w
+    s, w = _orbit(kappa)
+    return (_theta(phi0, s) - _theta(phi1, s)) / w
 
 
 def _run(tmp_path, so, kappa, dt, steps, scheme, phi0=math.radians(80.0), extra=(), explicit_fix=None):
